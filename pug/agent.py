@@ -1,0 +1,201 @@
+"""The decision cycle: perceive -> infer beliefs -> plan (task, then motion; learning
+hooks in at retrieval failures) -> compute controls -> act -> the world steps.
+
+A run stops when every goal's veracity reaches the achievement threshold (the
+scenario's :threshold, default 0.99), at the cycle limit, when the robot is out of
+fuel, or when nothing can make progress (no intention runs, or the controls stay at
+zero, for STUCK_CYCLES cycles in a row).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+from pug.beliefs import BeliefState, Inference
+from pug.memory import KnowledgeBase
+from pug.motion import MotionPlanner
+from pug.state import Goal, Intention, StateProcessor, goal_of
+from pug.syntax import ast
+from pug.task import GoalNode, TaskPlanner
+from pug.trace import Trace
+
+log = logging.getLogger("pug.agent")
+
+DEFAULT_THRESHOLD = 0.99
+DEFAULT_MAX_CYCLES = 1000
+STUCK_CYCLES = 25
+MAX_LEARNING_PASSES = 8  # re-plans within one cycle after learning; each adds knowledge
+
+
+@dataclass
+class RunResult:
+    achieved: bool
+    cycles: int
+    reason: str
+    collisions: int = 0
+    fuel: float | None = None
+    learned_skills: list[str] = field(default_factory=list)
+    learned_concepts: list[str] = field(default_factory=list)
+    intentions_used: list[str] = field(default_factory=list)
+    goals: list[tuple[str, float]] = field(default_factory=list)
+    failures: list[str] = field(default_factory=list)  # learning failures, as messages
+
+
+class Agent:
+    def __init__(self, kb: KnowledgeBase, scenario: ast.Scenario, world, *, learner=None,
+                 trace: Trace | None = None, max_cycles: int | None = None,
+                 reporter=None) -> None:
+        self.kb = kb
+        self.scenario = scenario
+        self.world = world
+        self.learner = learner
+        self.trace = trace or Trace(None)
+        self.max_cycles = max_cycles or scenario.max_cycles or DEFAULT_MAX_CYCLES
+        self.threshold = scenario.threshold if scenario.threshold is not None else DEFAULT_THRESHOLD
+        self.goals: list[Goal] = [goal_of(g) for g in scenario.goals]
+        self.reporter = reporter
+        self.cycle = 0
+        self._compile()
+
+    # ------------------------------------------------------------ compiled layers
+    def _compile(self) -> None:
+        self.inference = Inference(self.kb)
+        self.processor = StateProcessor(self.kb, self.inference)
+        self.task = TaskPlanner(self.processor, on_failure=self._retrieval_failure,
+                                learner=self._learn if self.learner else None)
+        self.motion = MotionPlanner(self.processor, self.task, self.threshold)
+        self.version = self.kb.version
+
+    def _retrieval_failure(self, goal: Goal, where: str) -> None:
+        self.trace.emit("retrieval-failure", cycle=self.cycle, goal=goal.text(), where=where)
+        if self.reporter:
+            self.reporter.retrieval_failure(self.cycle, goal, where)
+
+    def _learn(self, goal: Goal, state: BeliefState, exclude: frozenset, where: str) -> bool:
+        return self.learner.learn(goal, state, exclude, where, self.cycle)
+
+    # ------------------------------------------------------------ the cycle
+    def run(self) -> RunResult:
+        collisions = 0
+        stuck = 0
+        used: dict[str, None] = {}
+        previous: dict[Intention, str] = {}
+        reason = "cycle limit"
+        achieved = False
+        state = None
+        for self.cycle in range(self.max_cycles + 1):
+            percepts = self.world.perceive()
+            state = self.inference.infer(percepts)
+            if self._achieved(state):
+                achieved, reason = True, "goals achieved"
+                self._emit_cycle(state, {}, [])
+                break
+            if self.cycle == self.max_cycles:
+                self._emit_cycle(state, {}, [])
+                break
+            if self.world.out_of_fuel():
+                reason = "out of fuel"
+                self._emit_cycle(state, {}, [])
+                break
+            intentions, trees, state = self._plan(percepts, state)
+            controls = self.processor.controls(intentions, state)
+            self._intention_events(previous, intentions, trees, state)
+            previous = {i: i.text() for i in intentions}
+            for i in intentions:
+                used.setdefault(i.skill, None)
+            self._emit_cycle(state, controls, intentions)
+            if self.reporter:
+                self.reporter.cycle(self.cycle, state, intentions, controls)
+            if not intentions or all(abs(v) < 1e-9 for v in controls.values()):
+                stuck += 1
+                if stuck >= STUCK_CYCLES:
+                    reason = "stuck: no intention can make progress"
+                    break
+            else:
+                stuck = 0
+            self.world.act(controls)
+            for event in self.world.step():
+                if event.kind == "collision":
+                    collisions += 1
+                    self.trace.emit("collision", cycle=self.cycle, entities=list(event.entities))
+        result = RunResult(
+            achieved=achieved,
+            cycles=self.cycle,
+            reason=reason,
+            collisions=collisions,
+            fuel=_fuel(self.world),
+            learned_skills=[f.name for f in self.kb.learned if isinstance(f, ast.Skill)],
+            learned_concepts=[f.name for f in self.kb.learned if isinstance(f, ast.Concept)],
+            intentions_used=list(used),
+            goals=[(g.text(), g.veracity(state)) for g in self.goals] if state else [],
+            failures=list(self.learner.failures) if self.learner else [],
+        )
+        self.trace.emit("summary", achieved=achieved, cycles=result.cycles, collisions=collisions,
+                        reason=reason, fuel=result.fuel,
+                        learned={"skills": result.learned_skills, "concepts": result.learned_concepts})
+        return result
+
+    def _achieved(self, state: BeliefState) -> bool:
+        return all(g.veracity(state) >= self.threshold for g in self.goals)
+
+    def _plan(self, percepts, state: BeliefState):
+        """Task then motion planning; after learning, recompile and plan again."""
+        for _ in range(MAX_LEARNING_PASSES):
+            trees = self.task.plan(self.goals, state, self.threshold)
+            intentions = None
+            if not self.task.learned:
+                intentions = self.motion.plan(trees, state)
+            if self.task.learned or self.kb.version != self.version:
+                self._compile()
+                state = self.inference.infer(percepts)
+                continue
+            return intentions, trees, state
+        trees = self.task.plan(self.goals, state, self.threshold)
+        return self.motion.plan(trees, state), trees, state
+
+    # ------------------------------------------------------------ trace
+    def _emit_cycle(self, state: BeliefState, controls, intentions: list[Intention]) -> None:
+        ctl: dict[str, dict[str, float]] = {}
+        for (ident, attr), v in sorted(controls.items(), key=lambda kv: (str(kv[0][0]), kv[0][1])):
+            ctl.setdefault(str(ident), {})[attr] = v
+        self.trace.emit(
+            "cycle",
+            cycle=self.cycle,
+            entities={str(k): v for k, v in self.world.truth().items()},
+            controls=ctl,
+            intentions=[i.text() for i in intentions],
+            beliefs=[{"belief": b.text(), "veracity": b.veracity, **({"utility": b.utility} if b.utility else {})}
+                     for b in state.all()],
+        )
+
+    def _intention_events(self, previous: dict, intentions: list[Intention], trees: list[GoalNode],
+                          state: BeliefState) -> None:
+        now = set(intentions)
+        for i in intentions:
+            if i not in previous:
+                a = self.processor.skills[i.skill].affordance(i, state)
+                reason = f"affordance {a:.3f} > 0" if self.processor.skills[i.skill].conditions else "applicable"
+                self.trace.emit("intention-started", cycle=self.cycle, intention=i.text(), reason=reason)
+                if self.reporter:
+                    self.reporter.intention_started(self.cycle, i, reason)
+        for i, text in previous.items():
+            if i in now:
+                continue
+            if i.skill not in self.processor.skills:
+                reason = "skill removed"
+            elif i.target.veracity(state) >= self.threshold:
+                reason = "target achieved"
+            elif self.processor.skills[i.skill].affordance(i, state) <= 0.0:
+                reason = "affordance fell to 0"
+            else:
+                reason = "no longer in the motion plan"
+            self.trace.emit("intention-stopped", cycle=self.cycle, intention=text, reason=reason)
+            if self.reporter:
+                self.reporter.intention_stopped(self.cycle, text, reason)
+
+
+def _fuel(world) -> float | None:
+    truth = world.truth()
+    fuels = [v["fuel"] for v in truth.values() if isinstance(v, dict) and "fuel" in v]
+    return fuels[0] if fuels else None

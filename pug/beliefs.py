@@ -1,0 +1,358 @@
+"""Belief processing (paper §2.2): match concepts against percepts and beliefs and
+infer beliefs, each with a veracity in [0, 1]; match motives to give utilities.
+
+Conjunction rule (docs/semantics.md): a belief's veracity is the minimum of its own
+:veracity expression (1 when absent) and the veracities of its :conditions, where a
+negated condition (not C) counts 1 - V(C), and 1 when no belief C exists. When several
+matches yield the same belief, the highest veracity wins (alternative derivations).
+Concepts are inferred in dependency order, so concepts over concepts see their inputs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+
+from pug.errors import PugError
+from pug.expr import Compiled, FunctionLibrary, compile_expr
+from pug.memory import KnowledgeBase
+from pug.syntax import ast
+
+Percepts = dict[str, list[dict]]  # entity type -> attribute dicts (each with "id")
+
+_BIND, _CONST, _TUPLE = 0, 1, 2
+
+
+@dataclass(slots=True)
+class Belief:
+    predicate: str
+    id: object  # a constant, or a tuple of constants for ^id (?r ?o)
+    slots: dict  # head attributes, "id" included
+    veracity: float
+    utility: float = 0.0
+
+    @property
+    def key(self) -> tuple[str, object]:
+        return (self.predicate, self.id)
+
+    def text(self) -> str:
+        return belief_text(self.predicate, self.id)
+
+
+def belief_text(predicate: str, ident: object) -> str:
+    if isinstance(ident, tuple):
+        return f"({predicate} ^id ({' '.join(map(str, ident))}))"
+    return f"({predicate} ^id {ident})"
+
+
+@dataclass(slots=True)
+class BeliefState:
+    """Percepts and the beliefs inferred from them: predicate -> id -> Belief."""
+
+    percepts: Percepts
+    beliefs: dict[str, dict[object, Belief]] = field(default_factory=dict)
+
+    def get(self, predicate: str, ident: object) -> Belief | None:
+        table = self.beliefs.get(predicate)
+        return table.get(ident) if table else None
+
+    def veracity(self, predicate: str, ident: object) -> float:
+        b = self.get(predicate, ident)
+        return b.veracity if b else 0.0
+
+    def all(self) -> Iterator[Belief]:
+        for table in self.beliefs.values():
+            yield from table.values()
+
+    def utility(self) -> float:
+        return sum(b.utility for b in self.all())
+
+
+# ---------------------------------------------------------------- compiled patterns
+
+
+class CPattern:
+    """A pattern compiled to a list of attribute tests."""
+
+    __slots__ = ("type", "tests", "pattern", "id_vars")
+
+    def __init__(self, pattern: ast.Pattern) -> None:
+        self.pattern = pattern
+        self.type = pattern.type
+        tests = []
+        for slot in pattern.slots:
+            v = slot.value
+            if isinstance(v, ast.Var):
+                tests.append((slot.attr, _BIND, v.name))
+            elif isinstance(v, ast.Tuple):
+                items = tuple((True, i.name) if isinstance(i, ast.Var) else (False, _constant(i)) for i in v.items)
+                tests.append((slot.attr, _TUPLE, items))
+            else:
+                tests.append((slot.attr, _CONST, _constant(v)))
+        self.tests = tuple(tests)
+        idv = pattern.get("id")
+        self.id_vars = idv
+
+    def match(self, attrs: Mapping, env: dict) -> dict | None:
+        new = env
+        copied = False
+        for attr, op, arg in self.tests:
+            if attr not in attrs:
+                return None
+            value = attrs[attr]
+            if op == _BIND:
+                if arg in new:
+                    if new[arg] != value:
+                        return None
+                else:
+                    if not copied:
+                        new = dict(new)
+                        copied = True
+                    new[arg] = value
+            elif op == _CONST:
+                if value != arg:
+                    return None
+            else:
+                values = value if isinstance(value, tuple) else (value,)
+                if len(values) != len(arg):
+                    return None
+                for (is_var, item), val in zip(arg, values, strict=True):
+                    if is_var:
+                        if item in new:
+                            if new[item] != val:
+                                return None
+                        else:
+                            if not copied:
+                                new = dict(new)
+                                copied = True
+                            new[item] = val
+                    elif item != val:
+                        return None
+        return new if copied else dict(env)
+
+    def instantiate_id(self, env: Mapping) -> object:
+        """The ^id value of this pattern under env (a tuple for ^id (?r ?o))."""
+        return instantiate(self.id_vars, env)
+
+
+def _constant(e: ast.Expr) -> object:
+    if isinstance(e, ast.Num):
+        return e.value
+    if isinstance(e, ast.Sym):
+        return e.name
+    if isinstance(e, ast.Str):
+        return e.value
+    raise TypeError(f"not a constant: {e!r}")
+
+
+def instantiate(value: ast.Value | None, env: Mapping) -> object:
+    if value is None:
+        return None
+    if isinstance(value, ast.Tuple):
+        return tuple(instantiate(i, env) for i in value.items)
+    if isinstance(value, ast.Var):
+        return env.get(value.name)
+    return _constant(value)
+
+
+def match_elements(patterns: tuple[CPattern, ...], percepts: Percepts, env: dict) -> Iterator[dict]:
+    """All bindings of the patterns to distinct percepts, extending env."""
+    if not patterns:
+        yield env
+        return
+    first, rest = patterns[0], patterns[1:]
+    for attrs in percepts.get(first.type, ()):
+        new = first.match(attrs, env)
+        if new is not None:
+            yield from match_elements(rest, percepts, new)
+
+
+class CCondition:
+    """A condition compiled: a belief pattern (or percept pattern), maybe negated."""
+
+    __slots__ = ("pattern", "negated", "is_concept", "condition")
+
+    def __init__(self, condition: ast.Condition, concept_names: set[str]) -> None:
+        self.condition = condition
+        self.negated = isinstance(condition, ast.Not)
+        pattern = condition.pattern if self.negated else condition
+        self.pattern = CPattern(pattern)
+        self.is_concept = pattern.type in concept_names
+
+
+def match_conditions(conds: tuple[CCondition, ...], state: BeliefState, env: dict,
+                     veracity: float = 1.0) -> Iterator[tuple[dict, float]]:
+    """Bindings that satisfy the conditions, with the conjunction's veracity."""
+    if not conds:
+        yield env, veracity
+        return
+    first, rest = conds[0], conds[1:]
+    if not first.is_concept:  # a condition on percepts (as motives in Table 1 (d) use)
+        for attrs in state.percepts.get(first.pattern.type, ()):
+            new = first.pattern.match(attrs, env)
+            if (new is not None) != first.negated:
+                yield from match_conditions(rest, state, new if new is not None else env, veracity)
+        if first.negated and not state.percepts.get(first.pattern.type):
+            yield from match_conditions(rest, state, env, veracity)
+        return
+    table = state.beliefs.get(first.pattern.type, {})
+    ident = first.pattern.instantiate_id(env)
+    if ident is not None and _ground(ident):
+        candidates = [table[ident]] if ident in table else []
+    else:
+        candidates = list(table.values())
+    if first.negated:
+        # (not C): 1 - V(C) for the matching belief, 1 when there is none
+        v = 1.0
+        for b in candidates:
+            if first.pattern.match(b.slots, env) is not None:
+                v = min(v, 1.0 - b.veracity)
+        yield from match_conditions(rest, state, env, min(veracity, v))
+        return
+    for b in candidates:
+        new = first.pattern.match(b.slots, env)
+        if new is not None:
+            yield from match_conditions(rest, state, new, min(veracity, b.veracity))
+
+
+def _ground(ident: object) -> bool:
+    if isinstance(ident, tuple):
+        return all(i is not None for i in ident)
+    return ident is not None
+
+
+# ---------------------------------------------------------------- compiled concepts
+
+
+def clamp01(v: float) -> float:
+    return 0.0 if v < 0.0 else (1.0 if v > 1.0 else float(v))
+
+
+class CConcept:
+    def __init__(self, concept: ast.Concept, library: FunctionLibrary, concept_names: set[str]) -> None:
+        self.concept = concept
+        self.name = concept.name
+        self.elements = tuple(CPattern(p) for p in concept.elements)
+        self.conditions = tuple(CCondition(c, concept_names) for c in concept.conditions)
+        self.binds = tuple((b.var, compile_expr(b.expr, library)) for b in concept.binds)
+        self.veracity: Compiled | None = compile_expr(concept.veracity, library) if concept.veracity else None
+        self.head = CPattern(concept.head)
+        self.head_slots = tuple((s.attr, s.value) for s in concept.head.slots)
+        self.depends = {c.pattern.type for c in self.conditions if c.is_concept}
+
+    def infer(self, state: BeliefState) -> None:
+        table = state.beliefs.setdefault(self.name, {})
+        for env in match_elements(self.elements, state.percepts, {}):
+            for env2, v_conds in match_conditions(self.conditions, state, env):
+                env3 = bind_all(self.binds, env2)
+                v = v_conds
+                if self.veracity is not None:
+                    own = self.veracity(env3)
+                    v = min(v, clamp01(_number(own, self.concept.veracity)))
+                slots = {attr: instantiate(value, env3) for attr, value in self.head_slots}
+                ident = slots.get("id")
+                old = table.get(ident)
+                if old is None or v > old.veracity:
+                    table[ident] = Belief(self.name, ident, slots, v)
+
+
+def bind_all(binds, env: dict) -> dict:
+    if not binds:
+        return env
+    env = dict(env)
+    for var, fn in binds:
+        env[var] = fn(env)
+    return env
+
+
+def _number(value: object, expr: ast.Expr) -> float:
+    if isinstance(value, bool):
+        return 1.0 if value else 0.0
+    if not isinstance(value, (int, float)):
+        raise PugError(expr.span, f"veracity must be a number, got {value!r}")
+    return float(value)
+
+
+class CMotive:
+    def __init__(self, motive: ast.Motive, library: FunctionLibrary, concept_names: set[str]) -> None:
+        self.motive = motive
+        self.head = CPattern(motive.head)
+        self.elements = tuple(CPattern(p) for p in motive.elements)
+        self.conditions = tuple(CCondition(c, concept_names) for c in motive.conditions)
+        self.binds = tuple((b.var, compile_expr(b.expr, library)) for b in motive.binds)
+        self.function = compile_expr(motive.function, library)
+
+    def utilities(self, state: BeliefState) -> Iterator[tuple[Belief, float]]:
+        """(belief, utility) for each belief this motive applies to; utility is the
+        motive's function scaled by the belief's veracity."""
+        for belief in state.beliefs.get(self.head.type, {}).values():
+            if belief.veracity <= 0.0:
+                continue
+            env = self.head.match(belief.slots, {})
+            if env is None:
+                continue
+            for env1 in match_elements(self.elements, state.percepts, env):
+                for env2, v in match_conditions(self.conditions, state, env1):
+                    env3 = bind_all(self.binds, env2)
+                    value = _number(self.function(env3), self.motive.function)
+                    yield belief, value * belief.veracity * v
+                    break
+                else:
+                    continue
+                break
+
+
+def concept_order(kb: KnowledgeBase) -> list[ast.Concept]:
+    """Concepts with each after those its :conditions refer to (cycles: checker's job)."""
+    order: list[ast.Concept] = []
+    seen: set[str] = set()
+
+    def visit(name: str, stack: tuple[str, ...]) -> None:
+        if name in seen or name in stack or name not in kb.concepts:
+            return
+        concept = kb.concepts[name]
+        for c in concept.conditions:
+            p = c.pattern if isinstance(c, ast.Not) else c
+            visit(p.type, (*stack, name))
+        seen.add(name)
+        order.append(concept)
+
+    for name in kb.concepts:
+        visit(name, ())
+    return order
+
+
+class Inference:
+    """The compiled belief layer of a knowledge base."""
+
+    def __init__(self, kb: KnowledgeBase) -> None:
+        self.kb = kb
+        self.version = kb.version
+        self.library = FunctionLibrary(kb.functions)
+        names = set(kb.concepts)
+        self.concepts = [CConcept(c, self.library, names) for c in concept_order(kb)]
+        self.by_name = {c.name: c for c in self.concepts}
+        self.motives = [CMotive(m, self.library, names) for m in kb.motives]
+
+    def infer(self, percepts: Percepts, only: set[str] | None = None) -> BeliefState:
+        """Beliefs from percepts; with `only`, just those concepts (and what they need)."""
+        state = BeliefState(percepts)
+        for concept in self.concepts:
+            if only is None or concept.name in only:
+                concept.infer(state)
+        for motive in self.motives:
+            for belief, utility in motive.utilities(state):
+                belief.utility += utility
+        return state
+
+    def needed_for(self, names: set[str]) -> set[str]:
+        """The concepts that `names` depend on, transitively, with themselves."""
+        out: set[str] = set()
+        todo = [n for n in names if n in self.by_name]
+        while todo:
+            n = todo.pop()
+            if n in out:
+                continue
+            out.add(n)
+            todo.extend(d for d in self.by_name[n].depends if d in self.by_name)
+        return out

@@ -1,0 +1,153 @@
+"""The `pug` command (CONTRACT §2): run, learn, check, fmt.
+
+User errors are printed as FILE:LINE:COL: error: ... with the source line and a caret,
+and exit with status 2; logging is configured here and only here.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import sys
+from pathlib import Path
+
+import click
+
+from pug.errors import PugError, PugErrors
+
+EXIT_OK, EXIT_NOT_ACHIEVED, EXIT_USAGE = 0, 1, 2
+
+
+def user_errors(fn):
+    """Turn PugError(s) into positioned messages on stderr and exit status 2."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except PugErrors as exc:
+            click.echo(exc.render(), err=True)
+            sys.exit(EXIT_USAGE)
+        except PugError as exc:
+            click.echo(exc.render(), err=True)
+            sys.exit(EXIT_USAGE)
+
+    return wrapper
+
+
+class _Group(click.Group):
+    def main(self, *args, **kwargs):
+        # click's own usage errors exit 2 already; keep its behaviour
+        return super().main(*args, **kwargs)
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="pug")
+def main() -> None:
+    """pug: the PUG/L cognitive architecture (Langley & Ménager)."""
+
+
+def _run_options(fn):
+    options = [
+        click.option("--trace", "trace_path", type=click.Path(dir_okay=False), help="Write the run trace (JSON lines)."),
+        click.option("--plot", "plot_path", type=click.Path(dir_okay=False), help="Draw the run (.png or .svg)."),
+        click.option("--kb", "kb_paths", multiple=True, type=click.Path(), help="Extra knowledge (repeatable)."),
+        click.option("--no-learn", is_flag=True, help="Do not learn; a missing skill is a retrieval failure only."),
+        click.option("--max-cycles", type=click.IntRange(min=1), help="Stop after N cycles."),
+        click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors."),
+        click.option("-v", "--verbose", is_flag=True, help="One line a cycle."),
+    ]
+    for option in reversed(options):
+        fn = option(fn)
+    return fn
+
+
+def _execute(scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, quiet, verbose):
+    from pug.report import Reporter
+    from pug.session import DEFAULT_SCENARIO, bundled, make_session
+
+    if verbose:
+        logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
+    path = scenario if scenario is not None else str(bundled("scenarios/" + DEFAULT_SCENARIO))
+    reporter = Reporter(quiet=quiet, verbose=verbose)
+    trace_stream = None
+    if trace_path:
+        try:
+            trace_stream = open(trace_path, "w", encoding="utf-8")  # noqa: SIM115
+        except OSError as exc:
+            raise PugError(None, f"cannot write trace {trace_path}: {exc.strerror}") from None
+    try:
+        session = make_session(path, kb_paths, learn=not no_learn, trace_stream=trace_stream,
+                               max_cycles=max_cycles, reporter=reporter)
+        result = session.agent.run()
+    finally:
+        if trace_stream is not None:
+            trace_stream.close()
+    reporter.summary(session, result)
+    if plot_path:
+        from pug.plot import plot_run
+
+        plot_run(session, plot_path, trace_path)
+    return session, result
+
+
+@main.command()
+@click.argument("scenario", required=False, type=click.Path())
+@_run_options
+@user_errors
+def run(scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, quiet, verbose) -> None:
+    """Run SCENARIO (default: the bundled obstacle demo, paper §5.4)."""
+    _session, result = _execute(scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, quiet, verbose)
+    sys.exit(EXIT_OK if result.achieved else EXIT_NOT_ACHIEVED)
+
+
+@main.command()
+@click.argument("scenario", type=click.Path())
+@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write learned knowledge here (atomically).")
+@click.option("--force", is_flag=True, help="Overwrite OUTPUT even if it holds hand-written knowledge.")
+@_run_options
+@user_errors
+def learn(scenario, output, force, kb_paths, trace_path, plot_path, no_learn, max_cycles, quiet, verbose) -> None:
+    """Run SCENARIO with learning on; print or write everything learned as .pug."""
+    from pug.learn import learned_source, write_learned
+
+    session, result = _execute(scenario, kb_paths, trace_path, plot_path, False, max_cycles, quiet, verbose)
+    if output:
+        write_learned(session, Path(output), force=force)
+    else:
+        click.echo(learned_source(session, None), nl=False)
+    sys.exit(EXIT_OK if result.achieved else EXIT_NOT_ACHIEVED)
+
+
+@main.command()
+@click.argument("files", nargs=-1, required=True, type=click.Path())
+@user_errors
+def check(files) -> None:
+    """Parse and validate FILES, reporting every error found."""
+    from pug.check import check_files
+
+    errors, sources = check_files(files)
+    if errors:
+        click.echo(PugErrors(errors).render(sources), err=True)
+        n = len(errors)
+        click.echo(f"{n} error{'s' if n != 1 else ''}", err=True)
+        sys.exit(EXIT_USAGE)
+
+
+@main.command()
+@click.argument("files", nargs=-1, required=True, type=click.Path())
+@click.option("--check", "check_only", is_flag=True, help="Report files that would change; write nothing.")
+@user_errors
+def fmt(files, check_only) -> None:
+    """Rewrite FILES in canonical layout."""
+    from pug.fmt import format_files
+
+    changed = format_files(files, check_only=check_only)
+    if check_only and changed:
+        for f in changed:
+            click.echo(f"would reformat {f}", err=True)
+        sys.exit(EXIT_NOT_ACHIEVED)
+
+
+if __name__ == "__main__":
+    main()

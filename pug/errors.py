@@ -1,0 +1,79 @@
+"""Source positions and the one error type for mistakes a user can make.
+
+A `PugError` always carries where it happened (or says "unknown location") and is
+rendered as ``FILE:LINE:COL: error: MESSAGE`` followed by the source line and a caret.
+Anything else that escapes is an internal bug, never a user error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True, slots=True)
+class Span:
+    """A region of a source file; lines and columns count from 1."""
+
+    file: str
+    line: int
+    column: int
+    end_line: int | None = None
+    end_column: int | None = None
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}:{self.column}"
+
+
+class PugError(Exception):
+    """A mistake in user input: a file, its syntax, its meaning, or a runtime fault."""
+
+    def __init__(self, span: Span | None, message: str, *, source: str | None = None) -> None:
+        super().__init__(message)
+        self.span = span
+        self.message = message
+        self.source = source  # the file's text, when already in memory
+
+    def render(self, sources: dict[str, str] | None = None) -> str:
+        where = str(self.span) if self.span else "unknown location"
+        lines = [f"{where}: error: {self.message}"]
+        if self.source is None and sources and self.span is not None:
+            self.source = sources.get(self.span.file)
+        text = self._source_line()
+        if text is not None and self.span is not None:
+            lines.append(f"  {text}")
+            lines.append("  " + " " * (self.span.column - 1) + "^")
+        return "\n".join(lines)
+
+    def _source_line(self) -> str | None:
+        if self.span is None:
+            return None
+        text = self.source
+        if text is None:
+            try:
+                text = Path(self.span.file).read_text(encoding="utf-8", errors="replace")
+            except OSError:
+                return None
+        rows = text.splitlines()
+        if 1 <= self.span.line <= len(rows):
+            return rows[self.span.line - 1].expandtabs(1)
+        return None
+
+
+class PugErrors(Exception):
+    """Several user errors found in one pass, reported together."""
+
+    def __init__(self, errors: list[PugError]) -> None:
+        super().__init__(f"{len(errors)} error(s)")
+        self.errors = errors
+
+    def render(self, sources: dict[str, str] | None = None) -> str:
+        return "\n".join(e.render(sources) for e in self.errors)
+
+
+def did_you_mean(name: str, candidates) -> str:
+    """A ' (did you mean X?)' suffix for a near-miss name, or ''."""
+    import difflib
+
+    close = difflib.get_close_matches(name, sorted(set(candidates)), n=1, cutoff=0.6)
+    return f" (did you mean '{close[0]}'?)" if close else ""

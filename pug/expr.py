@@ -1,0 +1,393 @@
+"""Expressions compiled once into Python functions, and a plain tree walker.
+
+`compile_expr` turns a *validated* AST into Python source built only from our own
+templates (operators, primitive names, numeric literals, quoted symbols) — never from
+text a user wrote — and compiles it once. The walker `evaluate` is the reference
+semantics: it runs when a compiled expression faults, to name the exact
+sub-expression and the bindings in the error, and it is the benchmark's baseline.
+
+Forms (the margin shows the syntax):
+    (+ a b ...) (- a) (- a b ...) (* a b ...) (/ a b ...)      arithmetic
+    (< a b) (<= a b) (> a b) (>= a b) (= a b) (/= a b)          comparison
+    (and a ...) (or a ...) (not a)                              logic
+    (cond (test value) ... (t value))  (if test then else)      choice
+    (abs a) (min a ...) (max a ...) (sqrt a) (exp a) (log a) (expt a b)
+    (sin a) (cos a) (tan a) (asin a) (acos a) (atan a) (atan2 y x)    radians
+    (sind a) (cosd a) (tand a) (asind a) (acosd a) (atand a) (atan2d y x)  degrees
+    (radians a) (degrees a) (wrap180 a) (sign a) (clamp x lo hi) (floor a)
+    (f a ...)                                                   a user `function`
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+from pug.errors import PugError
+from pug.syntax import ast
+
+
+def _wrap180(a: float) -> float:
+    """An angle in degrees brought into (-180, 180]."""
+    r = math.fmod(a + 180.0, 360.0)
+    if r <= 0.0:
+        r += 360.0
+    return r - 180.0
+
+
+def _sign(a: float) -> float:
+    return 1.0 if a > 0 else (-1.0 if a < 0 else 0.0)
+
+
+def _clamp(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else (hi if x > hi else x)
+
+
+def _sqrt(a: float) -> float:
+    return math.sqrt(a)
+
+
+def _log(a: float) -> float:
+    return math.log(a)
+
+
+# name -> (min arity, max arity or None, python callable)
+FUNCTIONS: dict[str, tuple[int, int | None, Callable]] = {
+    "abs": (1, 1, abs),
+    "min": (1, None, min),
+    "max": (1, None, max),
+    "sqrt": (1, 1, _sqrt),
+    "exp": (1, 1, math.exp),
+    "log": (1, 1, _log),
+    "expt": (2, 2, math.pow),
+    "sin": (1, 1, math.sin),
+    "cos": (1, 1, math.cos),
+    "tan": (1, 1, math.tan),
+    "asin": (1, 1, math.asin),
+    "acos": (1, 1, math.acos),
+    "atan": (1, 1, math.atan),
+    "atan2": (2, 2, math.atan2),
+    "sind": (1, 1, lambda a: math.sin(math.radians(a))),
+    "cosd": (1, 1, lambda a: math.cos(math.radians(a))),
+    "tand": (1, 1, lambda a: math.tan(math.radians(a))),
+    "asind": (1, 1, lambda a: math.degrees(math.asin(a))),
+    "acosd": (1, 1, lambda a: math.degrees(math.acos(a))),
+    "atand": (1, 1, lambda a: math.degrees(math.atan(a))),
+    "atan2d": (2, 2, lambda y, x: math.degrees(math.atan2(y, x))),
+    "radians": (1, 1, math.radians),
+    "degrees": (1, 1, math.degrees),
+    "wrap180": (1, 1, _wrap180),
+    "sign": (1, 1, _sign),
+    "clamp": (3, 3, _clamp),
+    "floor": (1, 1, math.floor),
+}
+
+ARITHMETIC = {"+": (0, None), "-": (1, None), "*": (0, None), "/": (1, None)}
+COMPARISON = {"<": "<", "<=": "<=", ">": ">", ">=": ">=", "=": "==", "/=": "!="}
+LOGIC = {"and": (0, None), "or": (0, None), "not": (1, 1)}
+SPECIAL = {"if": (3, 3)}
+
+PRIMITIVES: dict[str, tuple[int, int | None]] = {
+    **ARITHMETIC,
+    **{k: (2, 2) for k in COMPARISON},
+    **LOGIC,
+    **SPECIAL,
+    **{k: (lo, hi) for k, (lo, hi, _) in FUNCTIONS.items()},
+}
+
+TRUE_SYMBOLS = {"t"}
+
+_FAULTS = (ZeroDivisionError, ValueError, OverflowError, TypeError, KeyError)
+
+
+class RuntimeFault(PugError):
+    """A fault inside a user's expression at run time (e.g. division by zero)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Compiled:
+    """A compiled expression: call with a mapping of variable names to values."""
+
+    fn: Callable[[Mapping], object]
+    expr: ast.Expr
+    library: FunctionLibrary
+
+    def __call__(self, env: Mapping) -> object:
+        try:
+            value = self.fn(env)
+        except _FAULTS:
+            # rerun the reference walker, which raises with the exact position
+            evaluate(self.expr, env, self.library)
+            raise
+        if value != value:  # NaN
+            raise RuntimeFault(self.expr.span, f"expression is not a number (NaN){_bindings(env)}")
+        return value
+
+
+class FunctionLibrary:
+    """The user's `function` forms, each compiled once, callable from expressions."""
+
+    def __init__(self, functions: Mapping[str, ast.Function]) -> None:
+        self.forms = dict(functions)
+        self.compiled: dict[str, Callable] = {}
+        for name in self._order():
+            form = self.forms[name]
+            self.compiled[name] = _compile_function(form, self)
+
+    def _order(self) -> list[str]:
+        """User functions in dependency order (callees first); cycles are left to the checker."""
+        order: list[str] = []
+        seen: set[str] = set()
+
+        def visit(name: str, stack: tuple[str, ...]) -> None:
+            if name in seen or name in stack or name not in self.forms:
+                return
+            for callee in sorted(calls(self.forms[name].body)):
+                visit(callee, (*stack, name))
+            seen.add(name)
+            order.append(name)
+
+        for name in self.forms:
+            visit(name, ())
+        return order
+
+
+def calls(expr: ast.Expr) -> set[str]:
+    """Names of all operators called anywhere in an expression."""
+    out: set[str] = set()
+
+    def walk(e: ast.Expr) -> None:
+        if isinstance(e, ast.Call):
+            out.add(e.op)
+            for a in e.args:
+                walk(a)
+        elif isinstance(e, ast.Cond):
+            for c in e.clauses:
+                walk(c.test)
+                walk(c.value)
+
+    walk(expr)
+    return out
+
+
+def free_vars(expr: ast.Expr) -> set[str]:
+    out: set[str] = set()
+
+    def walk(e: ast.Expr) -> None:
+        match e:
+            case ast.Var(name=n):
+                out.add(n)
+            case ast.Call(args=args):
+                for a in args:
+                    walk(a)
+            case ast.Cond(clauses=cs):
+                for c in cs:
+                    walk(c.test)
+                    walk(c.value)
+
+    walk(expr)
+    return out
+
+
+# ---------------------------------------------------------------- code generation
+
+
+class _Gen:
+    """AST -> Python expression source, using only our own templates."""
+
+    def __init__(self, library: FunctionLibrary | None, local_params: tuple[str, ...] = ()) -> None:
+        self.library = library
+        self.consts: dict[str, object] = {}
+        self.params = {p: f"_p{i}" for i, p in enumerate(local_params)}
+
+    def const(self, value: object) -> str:
+        name = f"_k{len(self.consts)}"
+        self.consts[name] = value
+        return name
+
+    def gen(self, e: ast.Expr) -> str:
+        match e:
+            case ast.Num(value=v):
+                return repr(float(v)) if isinstance(v, float) else repr(int(v))
+            case ast.Var(name=n):
+                if n in self.params:
+                    return self.params[n]
+                return f"_e[{self.const(n)}]"
+            case ast.Sym(name=n):
+                if n.startswith("$"):  # $MISMATCH and other values the architecture supplies
+                    return f"_e[{self.const(n)}]"
+                return "True" if n in TRUE_SYMBOLS else self.const(n)
+            case ast.Str(value=v):
+                return self.const(v)
+            case ast.Cond(clauses=clauses):
+                out = f"_nomatch({self.const(e)})"
+                for clause in reversed(clauses):
+                    if isinstance(clause.test, ast.Sym) and clause.test.name in TRUE_SYMBOLS:
+                        out = f"({self.gen(clause.value)})"
+                    else:
+                        out = f"(({self.gen(clause.value)}) if ({self.gen(clause.test)}) else {out})"
+                return out
+            case ast.Call(op=op, args=args):
+                return self.call(op, [self.gen(a) for a in args])
+        raise TypeError(f"not an expression: {e!r}")
+
+    def call(self, op: str, args: list[str]) -> str:
+        if op in ARITHMETIC:
+            if op == "+":
+                return "(" + " + ".join(args) + ")" if args else "0"
+            if op == "*":
+                return "(" + " * ".join(args) + ")" if args else "1"
+            if op == "-":
+                return f"(-{args[0]})" if len(args) == 1 else "(" + " - ".join(args) + ")"
+            if op == "/":
+                return f"(1.0 / {args[0]})" if len(args) == 1 else "(" + " / ".join(args) + ")"
+        if op in COMPARISON:
+            return f"({args[0]} {COMPARISON[op]} {args[1]})"
+        if op == "and":
+            return "(" + " and ".join(args) + ")" if args else "True"
+        if op == "or":
+            return "(" + " or ".join(args) + ")" if args else "False"
+        if op == "not":
+            return f"(not {args[0]})"
+        if op == "if":
+            return f"(({args[1]}) if ({args[0]}) else ({args[2]}))"
+        if op in FUNCTIONS:
+            return f"{self.const(FUNCTIONS[op][2])}({', '.join(args)})"
+        if self.library is not None and op in self.library.compiled:
+            return f"{self.const(self.library.compiled[op])}({', '.join(args)})"
+        raise PugError(None, f"unknown operator '{op}'")
+
+
+def _nomatch(cond: ast.Cond):
+    raise ValueError("no cond clause applies")
+
+
+def _build(source: str, consts: dict[str, object], name: str = "_f") -> Callable:
+    namespace: dict[str, object] = {"_nomatch": _nomatch, **consts, "__builtins__": {}}
+    exec(compile(source, f"<pug:{name}>", "exec"), namespace)  # source is our own generated code
+    return namespace[name]  # type: ignore[return-value]
+
+
+def compile_expr(expr: ast.Expr, library: FunctionLibrary) -> Compiled:
+    gen = _Gen(library)
+    body = gen.gen(expr)
+    fn = _build(f"def _f(_e):\n    return {body}\n", gen.consts)
+    return Compiled(fn, expr, library)
+
+
+def _compile_function(form: ast.Function, library: FunctionLibrary) -> Callable:
+    gen = _Gen(library, form.params)
+    body = gen.gen(form.body)
+    params = ", ".join(gen.params[p] for p in form.params)
+    fn = _build(f"def _f({params}):\n    return {body}\n", gen.consts)
+    return fn
+
+
+# ---------------------------------------------------------------- reference walker
+
+
+def _bindings(env: Mapping) -> str:
+    if not env:
+        return ""
+    shown = ", ".join(f"?{k}={_show(v)}" for k, v in sorted(env.items(), key=lambda kv: str(kv[0]))
+                      if not str(k).startswith("$") or k == "$MISMATCH")
+    return f" (with {shown})" if shown else ""
+
+
+def _show(v: object) -> str:
+    return f"{v:.6g}" if isinstance(v, float) else str(v)
+
+
+def evaluate(expr: ast.Expr, env: Mapping, library: FunctionLibrary | None = None) -> object:
+    """Evaluate by walking the tree; faults become RuntimeFault at the sub-expression."""
+    return _Walker(env, library).walk(expr)
+
+
+class _Walker:
+    def __init__(self, env: Mapping, library: FunctionLibrary | None) -> None:
+        self.env = env
+        self.library = library
+
+    def fault(self, e: ast.Expr, message: str) -> RuntimeFault:
+        return RuntimeFault(e.span, message + _bindings(self.env))
+
+    def walk(self, e: ast.Expr) -> object:
+        match e:
+            case ast.Num(value=v):                       # 3.0
+                return v
+            case ast.Var(name=n):                        # ?d
+                if n not in self.env:
+                    raise self.fault(e, f"variable ?{n} is not bound")
+                return self.env[n]
+            case ast.Sym(name=n):                        # t, target, $MISMATCH
+                if n.startswith("$"):
+                    if n not in self.env:
+                        raise self.fault(e, f"{n} has no value here")
+                    return self.env[n]
+                return True if n in TRUE_SYMBOLS else n
+            case ast.Str(value=v):                       # "text"
+                return v
+            case ast.Cond(clauses=clauses):              # (cond (test value) ...)
+                for c in clauses:
+                    if self.walk(c.test):
+                        return self.walk(c.value)
+                raise self.fault(e, "no cond clause applies")
+            case ast.Call(op=op, args=args):             # (op arg ...)
+                return self.call(e, op, args)
+        raise TypeError(f"not an expression: {e!r}")
+
+    def call(self, e: ast.Call, op: str, args: tuple[ast.Expr, ...]) -> object:
+        if op == "and":
+            result: object = True
+            for a in args:
+                result = self.walk(a)
+                if not result:
+                    return result
+            return result
+        if op == "or":
+            result = False
+            for a in args:
+                result = self.walk(a)
+                if result:
+                    return result
+            return result
+        if op == "if":
+            return self.walk(args[1]) if self.walk(args[0]) else self.walk(args[2])
+        values = [self.walk(a) for a in args]
+        try:
+            return self.apply(e, op, values, args)
+        except ZeroDivisionError:
+            raise self.fault(e, "division by zero") from None
+        except OverflowError:
+            raise self.fault(e, f"numeric overflow in ({op} ...)") from None
+        except ValueError:
+            raise self.fault(e, f"({op} ...) is undefined for {', '.join(_show(v) for v in values)}") from None
+        except TypeError:
+            raise self.fault(e, f"({op} ...) cannot take {', '.join(_show(v) for v in values)}") from None
+
+    def apply(self, e: ast.Call, op: str, values: list, args) -> object:
+        if op == "+":
+            return sum(values) if values else 0
+        if op == "*":
+            return math.prod(values)
+        if op == "-":
+            return -values[0] if len(values) == 1 else values[0] - sum(values[1:])
+        if op == "/":
+            if len(values) == 1:
+                return 1.0 / values[0]
+            out = values[0]
+            for v in values[1:]:
+                out = out / v
+            return out
+        if op in COMPARISON:
+            a, b = values
+            return {"<": a < b, "<=": a <= b, ">": a > b, ">=": a >= b, "=": a == b, "/=": a != b}[op]
+        if op == "not":
+            return not values[0]
+        if op in FUNCTIONS:
+            return FUNCTIONS[op][2](*values)
+        if self.library is not None and op in self.library.forms:
+            form = self.library.forms[op]
+            return _Walker(dict(zip(form.params, values, strict=True)), self.library).walk(form.body)
+        raise self.fault(e, f"unknown operator '{op}'")

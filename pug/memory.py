@@ -1,0 +1,90 @@
+"""Long-term memories (paper §2.1): concepts, skills, processes and motives, plus the
+functions, control declarations and scenarios a knowledge base also holds.
+
+A `KnowledgeBase` is filled from parsed modules by the loader and grows when the
+learner adds skills and concepts; duplicate names are user errors naming both places.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from pug.errors import PugError
+from pug.syntax import ast
+
+
+@dataclass
+class KnowledgeBase:
+    functions: dict[str, ast.Function] = field(default_factory=dict)
+    controls: dict[tuple[str, str], ast.Control] = field(default_factory=dict)
+    concepts: dict[str, ast.Concept] = field(default_factory=dict)
+    skills: dict[str, ast.Skill] = field(default_factory=dict)
+    processes: dict[str, ast.Process] = field(default_factory=dict)
+    motives: list[ast.Motive] = field(default_factory=list)
+    scenarios: dict[str, ast.Scenario] = field(default_factory=dict)
+    files: list[str] = field(default_factory=list)
+    sources: dict[str, str] = field(default_factory=dict)  # file -> text, for error lines
+    learned: list[ast.Concept | ast.Skill] = field(default_factory=list)  # in order learned
+    version: int = 0  # bumped on every change, so compiled caches know when to refresh
+
+    def add(self, form: ast.Form) -> None:
+        """Add one form; raises PugError on a duplicate definition."""
+        table, key, what = self._slot(form)
+        if table is None:
+            return
+        if isinstance(table, list):
+            previous = next((m for m in table if m.head == form.head), None)
+            if previous is not None:
+                raise self._duplicate(form, previous, what, form.name)
+            table.append(form)
+        else:
+            if key in table:
+                name = key if isinstance(key, str) else f"{key[0]} ^{key[1]}"
+                raise self._duplicate(form, table[key], what, name)
+            table[key] = form
+        self.version += 1
+
+    def _slot(self, form: ast.Form):
+        match form:
+            case ast.Function():
+                return self.functions, form.name, "function"
+            case ast.Control():
+                return self.controls, (form.entity, form.attr), "control"
+            case ast.Concept():
+                return self.concepts, form.name, "concept"
+            case ast.Skill():
+                return self.skills, form.name, "skill"
+            case ast.Process():
+                return self.processes, form.name, "process"
+            case ast.Motive():
+                return self.motives, None, "motive"
+            case ast.Scenario():
+                return self.scenarios, form.name, "scenario"
+        return None, None, None
+
+    def _duplicate(self, form, previous, what: str, name: str) -> PugError:
+        where = str(previous.span) if previous.span else "unknown location"
+        return PugError(form.span, f"duplicate {what} '{name}' (first defined at {where})",
+                        source=self.sources.get(form.span.file) if form.span else None)
+
+    def learn(self, form: ast.Concept | ast.Skill) -> None:
+        self.add(form)
+        self.learned.append(form)
+
+    def control_max(self, entity: str, attr: str) -> float | None:
+        control = self.controls.get((entity, attr))
+        return control.max if control else None
+
+    def control_attrs(self) -> set[str]:
+        return {attr for _, attr in self.controls}
+
+    def skills_for(self, predicate: str, negated: bool) -> list[ast.Skill]:
+        """Skills whose :target is (not) an instance of `predicate`, in definition order."""
+        out = []
+        for skill in self.skills.values():
+            t = skill.target
+            if isinstance(t, ast.Not) == negated:
+                pattern = t.pattern if isinstance(t, ast.Not) else t
+                if pattern is not None and pattern.type == predicate:
+                    out.append(skill)
+        return out

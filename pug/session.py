@@ -1,0 +1,71 @@
+"""One run of a scenario, as `pug run` and `pug learn` perform it: load knowledge,
+build the world, the agent and (unless disabled) the learner, and run the cycle."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+from pug.agent import Agent, RunResult
+from pug.errors import PugError, PugErrors, Span
+from pug.memory import KnowledgeBase
+from pug.syntax import ast
+from pug.syntax.loader import Loader
+from pug.trace import Trace
+from pug.worlds import WORLDS
+
+DEFAULT_SCENARIO = "avoid-obstacles.pug"
+
+
+def bundled(relative: str) -> Path:
+    """A file shipped inside the package (kb/, scenarios/), as a real path."""
+    return Path(str(resources.files("pug").joinpath(relative)))
+
+
+@dataclass
+class Session:
+    kb: KnowledgeBase
+    scenario: ast.Scenario
+    scenario_file: str
+    agent: Agent
+    learner: object | None
+
+
+def load_scenario(scenario_path: str | Path, kb_paths=()) -> tuple[KnowledgeBase, ast.Scenario]:
+    loader = Loader()
+    loader.load(scenario_path)
+    for p in kb_paths:
+        loader.load(p)
+    if loader.errors:
+        raise PugErrors(loader.errors)
+    kb = loader.kb
+    own = [m for m in loader.modules if m.file == str(scenario_path)]
+    scenarios = [f for m in own for f in m.forms if isinstance(f, ast.Scenario)]
+    if not scenarios:
+        raise PugError(Span(str(scenario_path), 1, 1), "this file defines no (scenario ...)",
+                       source=kb.sources.get(str(scenario_path)))
+    scenario = scenarios[0]
+    if scenario.world not in WORLDS:
+        raise PugError(scenario.span, f"unknown world '{scenario.world}'; known: {', '.join(WORLDS)}",
+                       source=kb.sources.get(scenario.span.file) if scenario.span else None)
+    return kb, scenario
+
+
+def make_session(scenario_path, kb_paths=(), *, learn: bool = True, trace_stream=None,
+                 max_cycles: int | None = None, reporter=None) -> Session:
+    kb, scenario = load_scenario(scenario_path, kb_paths)
+    world = WORLDS[scenario.world](scenario, kb)
+    learner = None
+    if learn:
+        from pug.learn import Learner
+
+        learner = Learner(kb, scenario=scenario.name, reporter=reporter,
+                          trace=Trace(trace_stream))
+    agent = Agent(kb, scenario, world, learner=learner, trace=Trace(trace_stream),
+                  max_cycles=max_cycles, reporter=reporter)
+    return Session(kb, scenario, str(scenario_path), agent, learner)
+
+
+def run(session: Session) -> RunResult:
+    return session.agent.run()

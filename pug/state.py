@@ -1,0 +1,246 @@
+"""State processing (paper §2.2, §3.1): intentions, control values, process predictions.
+
+An *intention* is a skill instantiated on entities. Its control value for attribute C
+(declared with maximum M) is, for a qualitative sign S, S x M x (1 - V) where V is the
+veracity of the intention's target belief; for a PUG/U numeric control (Table 1 (b))
+it is the expression's value with $MISMATCH = 1 - V (the error signal). Values for one
+attribute add up over intentions and are clamped to [-M, M].
+
+Processes predict the next state: each matched process gives increments, increments
+to one attribute add up, and x' = x + sum of increments.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+from pug.beliefs import (
+    BeliefState,
+    CCondition,
+    CPattern,
+    Inference,
+    Percepts,
+    bind_all,
+    instantiate,
+    match_conditions,
+    match_elements,
+)
+from pug.errors import PugError
+from pug.expr import Compiled, compile_expr
+from pug.memory import KnowledgeBase
+from pug.syntax import ast
+
+Controls = dict[tuple[object, str], float]  # (entity id, attribute) -> value
+
+
+@dataclass(frozen=True, slots=True)
+class Goal:
+    """A desired belief: ``(robot-at ^id (R1 O1))`` or its negation."""
+
+    predicate: str
+    id: object
+    negated: bool = False
+
+    def text(self) -> str:
+        from pug.beliefs import belief_text
+
+        inner = belief_text(self.predicate, self.id)
+        return f"(not {inner})" if self.negated else inner
+
+    def veracity(self, state: BeliefState) -> float:
+        v = state.veracity(self.predicate, self.id)
+        return 1.0 - v if self.negated else v
+
+
+def goal_of(condition: ast.Condition, env: dict | None = None) -> Goal:
+    negated = isinstance(condition, ast.Not)
+    pattern = condition.pattern if negated else condition
+    return Goal(pattern.type, instantiate(pattern.get("id"), env or {}), negated)
+
+
+@dataclass(frozen=True, slots=True)
+class Intention:
+    skill: str
+    args: tuple
+    env: tuple  # bindings as sorted (name, value) pairs, so intentions hash and compare
+    target: Goal
+
+    def text(self) -> str:
+        return "(" + " ".join([self.skill, *map(str, self.args)]) + ")"
+
+    def bindings(self) -> dict:
+        return dict(self.env)
+
+
+class CControl:
+    __slots__ = ("entity", "entity_type", "attr", "sign", "expr", "max")
+
+    def __init__(self, pattern: ast.Pattern, kb: KnowledgeBase, library) -> None:
+        self.entity_type = pattern.type
+        self.entity = pattern.get("id")
+        self.attr = ""
+        self.sign = 0.0
+        self.expr: Compiled | None = None
+        for slot in pattern.slots:
+            if slot.attr == "id":
+                continue
+            self.attr = slot.attr
+            if isinstance(slot.value, ast.Sym) and slot.value.name in ("+", "-"):
+                self.sign = 1.0 if slot.value.name == "+" else -1.0
+            else:
+                self.expr = compile_expr(slot.value, library)
+        bound = kb.control_max(self.entity_type, self.attr)
+        self.max = bound if bound is not None else float("inf")
+
+    def value(self, env: dict, target_veracity: float) -> float:
+        if self.expr is None:
+            return self.sign * self.max * (1.0 - target_veracity)
+        v = self.expr({**env, "$MISMATCH": 1.0 - target_veracity})
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise PugError(self.expr.expr.span, f"control value must be a number, got {v!r}")
+        return float(v)
+
+
+class CSkill:
+    def __init__(self, skill: ast.Skill, kb: KnowledgeBase, inference: Inference) -> None:
+        names = set(kb.concepts)
+        self.skill = skill
+        self.name = skill.name
+        self.head_args = skill.head.args
+        self.elements = tuple(CPattern(p) for p in skill.elements)
+        self.conditions = tuple(CCondition(c, names) for c in skill.conditions)
+        self.binds = tuple((b.var, compile_expr(b.expr, inference.library)) for b in skill.binds)
+        self.controls = tuple(CControl(p, kb, inference.library) for p in skill.control)
+        self.target = skill.target
+        self.control_attrs = frozenset(c.attr for c in self.controls)
+
+    def instances(self, state: BeliefState, goal: Goal | None = None) -> list[Intention]:
+        """Intentions of this skill, restricted to those whose target is `goal`."""
+        env0: dict = {}
+        if goal is not None:
+            pattern = self.target.pattern if isinstance(self.target, ast.Not) else self.target
+            env0 = CPattern(ast.Pattern(pattern.type, tuple(s for s in pattern.slots if s.attr == "id"))) \
+                .match({"id": goal.id}, {}) or None
+            if env0 is None:
+                return []
+        out = []
+        seen = set()
+        for env in match_elements(self.elements, state.percepts, env0):
+            args = tuple(instantiate(a, env) for a in self.head_args)
+            if args in seen:
+                continue
+            seen.add(args)
+            target = goal_of(self.target, env)
+            out.append(Intention(self.name, args, tuple(sorted(env.items(), key=lambda kv: kv[0])), target))
+        return out
+
+    def affordance(self, intention: Intention, state: BeliefState) -> float:
+        """Veracity of the skill's conditions (its affordance) for this intention."""
+        best = 0.0
+        for _env, v in match_conditions(self.conditions, state, intention.bindings()):
+            best = max(best, v)
+            if best >= 1.0:
+                break
+        return best
+
+    def control_values(self, intention: Intention, state: BeliefState) -> Iterable[tuple[object, str, float]]:
+        env = bind_all(self.binds, intention.bindings())
+        v = intention.target.veracity(state)
+        for c in self.controls:
+            yield instantiate(c.entity, env), c.attr, c.value(env, v)
+
+
+class CProcess:
+    def __init__(self, process: ast.Process, kb: KnowledgeBase, inference: Inference) -> None:
+        names = set(kb.concepts)
+        self.process = process
+        self.elements = tuple(CPattern(p) for p in process.elements)
+        self.conditions = tuple(CCondition(c, names) for c in process.conditions)
+        self.binds = tuple((b.var, compile_expr(b.expr, inference.library)) for b in process.binds)
+        self.changes = tuple(
+            (p.get("id"), slot.attr, compile_expr(slot.value, inference.library))
+            for p in process.changes for slot in p.slots if slot.attr != "id"
+        )
+
+    def increments(self, state: BeliefState, out: dict) -> None:
+        for env in match_elements(self.elements, state.percepts, {}):
+            for env2, _v in match_conditions(self.conditions, state, env):
+                env3 = bind_all(self.binds, env2)
+                for ident, attr, fn in self.changes:
+                    key = (instantiate(ident, env3), attr)
+                    delta = fn(env3)
+                    out[key] = out.get(key, 0.0) + delta
+                break
+
+
+class StateProcessor:
+    """The compiled skills and processes of a knowledge base."""
+
+    def __init__(self, kb: KnowledgeBase, inference: Inference | None = None) -> None:
+        self.kb = kb
+        self.inference = inference if inference is not None else Inference(kb)
+        self.version = kb.version
+        self.skills = {name: CSkill(s, kb, self.inference) for name, s in kb.skills.items()}
+        self.processes = [CProcess(p, kb, self.inference) for p in kb.processes.values()]
+        self.limits = {attr: c.max for (_, attr), c in kb.controls.items()}
+
+    def controls(self, intentions: Iterable[Intention], state: BeliefState) -> Controls:
+        """Summed and clamped control values of a set of intentions."""
+        out: Controls = {}
+        for intention in intentions:
+            for ident, attr, value in self.skills[intention.skill].control_values(intention, state):
+                key = (ident, attr)
+                out[key] = out.get(key, 0.0) + value
+        for (ident, attr), value in out.items():
+            m = self.limits.get(attr)
+            if m is not None:
+                out[(ident, attr)] = max(-m, min(m, value))
+        return out
+
+    def predict(self, state: BeliefState) -> dict[tuple[object, str], float]:
+        """Summed increments of all processes in this state."""
+        out: dict[tuple[object, str], float] = {}
+        for p in self.processes:
+            p.increments(state, out)
+        return out
+
+
+def with_controls(percepts: Percepts, controls: Controls, control_attrs: Iterable[str]) -> Percepts:
+    """Percepts with every control attribute set: commanded values, others zero."""
+    attrs = set(control_attrs)
+    out: Percepts = {}
+    for etype, entities in percepts.items():
+        rows = []
+        for e in entities:
+            if any(a in e for a in attrs) or any(k[0] == e.get("id") for k in controls):
+                e = dict(e)
+                for a in attrs:
+                    if a in e:
+                        e[a] = 0.0
+                for (ident, attr), v in controls.items():
+                    if ident == e.get("id"):
+                        e[attr] = v
+            rows.append(e)
+        out[etype] = rows
+    return out
+
+
+def apply_increments(percepts: Percepts, increments: dict[tuple[object, str], float]) -> Percepts:
+    """The next state: x' = x + summed increment, for every changed attribute."""
+    by_id: dict[object, dict[str, float]] = {}
+    for (ident, attr), d in increments.items():
+        by_id.setdefault(ident, {})[attr] = d
+    out: Percepts = {}
+    for etype, entities in percepts.items():
+        rows = []
+        for e in entities:
+            changes = by_id.get(e.get("id"))
+            if changes:
+                e = dict(e)
+                for attr, d in changes.items():
+                    if attr in e:
+                        e[attr] = e[attr] + d
+            rows.append(e)
+        out[etype] = rows
+    return out

@@ -1,0 +1,403 @@
+"""The printer: AST -> canonical .pug text, and the formatter behind `pug fmt`.
+
+Both go through one layout engine over S-expressions, so learned knowledge and a
+formatted hand-written file look alike. Layout follows the paper's tables: the form
+keyword and head on the first line, each ``:field`` on its own line indented two
+spaces, a value kept on one line when it fits and otherwise broken with its items
+aligned under the first. Comments found by the reader are re-attached to the item
+they follow (same line) or precede (own line), and a list holding one is never
+flattened, so formatting is idempotent.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+
+from pug.syntax import ast
+from pug.syntax.sexpr import Atom, Comment, SExpr, SList
+
+WIDTH = 88
+
+
+# ---------------------------------------------------------------- AST -> S-expressions
+
+
+def _sym(text: str) -> Atom:
+    return Atom("symbol", text)
+
+
+def _kw(text: str) -> Atom:
+    return Atom("keyword", text)
+
+
+def number_text(value: float | int) -> str:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TypeError(f"not a number: {value!r}")
+    if isinstance(value, int):
+        return str(value)
+    if not math.isfinite(value):
+        raise ValueError(f"cannot print non-finite number {value!r} as .pug")
+    text = repr(float(value))
+    return text
+
+
+def _expr(e: ast.Expr | ast.Tuple) -> SExpr:
+    match e:
+        case ast.Num(value=v):
+            return Atom("number", number_text(v))
+        case ast.Var(name=n):
+            return Atom("variable", "?" + n)
+        case ast.Sym(name=n):
+            return _sym(n)
+        case ast.Str(value=v):
+            return Atom("string", '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"')
+        case ast.Call(op=op, args=args):
+            return SList((_sym(op), *(_expr(a) for a in args)))
+        case ast.Cond(clauses=clauses):
+            return SList((_sym("cond"), *(SList((_expr(c.test), _expr(c.value))) for c in clauses)))
+        case ast.Tuple(items=items):
+            return SList(tuple(_expr(i) for i in items))
+    raise TypeError(f"not an expression: {e!r}")
+
+
+def _pattern(p: ast.Pattern) -> SList:
+    items: list[SExpr] = [_sym(p.type)]
+    for slot in p.slots:
+        items += [Atom("attribute", "^" + slot.attr), _expr(slot.value)]
+    return SList(tuple(items))
+
+
+def _condition(c: ast.Condition) -> SList:
+    if isinstance(c, ast.Not):
+        return SList((_sym("not"), _pattern(c.pattern)))
+    return _pattern(c)
+
+
+def _head(h: ast.Head) -> SList:
+    return SList((_sym(h.name), *(_expr(a) for a in h.args)))
+
+
+def _binds(binds: tuple[ast.Bind, ...]) -> SList:
+    return SList(tuple(SList((Atom("variable", "?" + b.var), _expr(b.expr))) for b in binds))
+
+
+def to_sexpr(form: ast.Form) -> SList:
+    """The S-expression a form prints as (fields left out when empty)."""
+    fields: list[tuple[str, SExpr]] = []
+
+    def add_common(f) -> None:
+        if f.elements:
+            fields.append((":elements", SList(tuple(_pattern(p) for p in f.elements))))
+        if f.conditions:
+            fields.append((":conditions", SList(tuple(_condition(c) for c in f.conditions))))
+        if f.binds:
+            fields.append((":binds", _binds(f.binds)))
+
+    match form:
+        case ast.Include(path=path):
+            return SList((_sym("include"), _expr(ast.Str(path))))
+        case ast.Function(name=name, params=params, body=body):
+            return SList((_sym("function"), _sym(name), SList(tuple(Atom("variable", "?" + p) for p in params)),
+                          _expr(body)))
+        case ast.Control(entity=entity, attr=attr, max=bound):
+            return SList((_sym("control"), _sym(entity), Atom("attribute", "^" + attr), _kw(":max"),
+                          Atom("number", number_text(bound))))
+        case ast.Concept():
+            head: SExpr = _pattern(form.head)
+            add_common(form)
+            if form.veracity is not None:
+                fields.append((":veracity", _expr(form.veracity)))
+        case ast.Skill():
+            head = _head(form.head)
+            add_common(form)
+            if form.control:
+                fields.append((":control", SList(tuple(_pattern(p) for p in form.control))))
+            if form.target is not None:
+                fields.append((":target", _condition(form.target)))
+        case ast.Process():
+            head = _head(form.head)
+            add_common(form)
+            fields.append((":changes", SList(tuple(_pattern(p) for p in form.changes))))
+        case ast.Motive():
+            head = _pattern(form.head)
+            add_common(form)
+            if form.function is not None:
+                fields.append((":function", _expr(form.function)))
+            fields.append((":type", _sym(form.type)))
+        case ast.Scenario():
+            head = _sym(form.name)
+            fields.append((":world", _sym(form.world)))
+            fields.append((":entities", SList(tuple(_pattern(p) for p in form.entities))))
+            fields.append((":goals", SList(tuple(_condition(c) for c in form.goals))))
+            if form.max_cycles is not None:
+                fields.append((":max-cycles", Atom("number", str(form.max_cycles))))
+            if form.threshold is not None:
+                fields.append((":threshold", Atom("number", number_text(form.threshold))))
+        case _:
+            raise TypeError(f"not a form: {form!r}")
+    keyword = type(form).__name__.lower()
+    items: list[SExpr] = [_sym(keyword), head]
+    for name, value in fields:
+        items += [_kw(name), value]
+    return SList(tuple(items))
+
+
+def print_form(form: ast.Form) -> str:
+    """Canonical text of one form, with its provenance comment (if any) above it."""
+    text = _Layout(()).top(to_sexpr(form))
+    comment = getattr(form, "comment", None)
+    if comment:
+        text = "\n".join("; " + line if line else ";" for line in comment.splitlines()) + "\n" + text
+    return text
+
+
+def print_forms(forms) -> str:
+    return "\n\n".join(print_form(f) for f in forms) + "\n"
+
+
+def format_source(items: tuple[SExpr, ...], comments: tuple[Comment, ...]) -> str:
+    """`pug fmt`: lay out already-read text canonically, keeping every comment."""
+    return _Layout(comments).module(items)
+
+
+# ---------------------------------------------------------------- layout engine
+
+
+def _flat(node: SExpr) -> str:
+    if isinstance(node, Atom):
+        return node.text
+    return "(" + " ".join(_flat(i) for i in node.items) + ")"
+
+
+def _flat_form(node: SList) -> bool:
+    """Short declarations stay on one line when they fit."""
+    return isinstance(node.items[0], Atom) and node.items[0].text in ("include", "control")
+
+
+def _start(node: SExpr) -> tuple[int, int]:
+    return (node.span.line, node.span.column) if node.span else (0, 0)
+
+
+def _end(node: SExpr) -> tuple[int, int]:
+    return (node.span.end_line, node.span.end_column) if node.span else (0, 0)
+
+
+class _Out:
+    """Lines being written; trailing comments wait for the end of their line."""
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+        self.cur = ""
+        self.pending: list[str] = []
+
+    @property
+    def col(self) -> int:
+        return len(self.cur)
+
+    def write(self, text: str) -> None:
+        self.cur += text
+
+    def trailing(self, comment: str) -> None:
+        self.pending.append(comment)
+
+    def newline(self, indent: int) -> None:
+        line = self.cur.rstrip()
+        if self.pending:
+            line += "  " + " ".join(self.pending)
+            self.pending = []
+        self.lines.append(line)
+        self.cur = " " * indent
+
+    def finish(self) -> str:
+        if self.cur.strip() or self.pending:
+            self.newline(0)
+        return "\n".join(self.lines)
+
+
+class _Layout:
+    def __init__(self, comments: tuple[Comment, ...]) -> None:
+        self.comments = sorted(comments, key=lambda c: (c.line, c.column))
+        self.keys = [(c.line, c.column) for c in self.comments]
+
+    # comments strictly inside the span of `node`
+    def _inside(self, node: SExpr) -> list[Comment]:
+        if node.span is None or not self.comments:
+            return []
+        lo = bisect.bisect_right(self.keys, _start(node))
+        hi = bisect.bisect_left(self.keys, _end(node))
+        return self.comments[lo:hi]
+
+    def _own(self, node: SList) -> list[tuple[int, bool, Comment]]:
+        """Comments in `node` but in none of its children: (child index, trailing?, comment)."""
+        out = []
+        for c in self._inside(node):
+            pos = (c.line, c.column)
+            index = 0
+            inside_child = False
+            for i, child in enumerate(node.items):
+                if child.span is None:
+                    continue
+                if _start(child) <= pos < _end(child):
+                    inside_child = True
+                    break
+                if _end(child) <= pos:
+                    index = i + 1
+            if inside_child:
+                continue
+            trailing = index > 0 and node.items[index - 1].span is not None and \
+                node.items[index - 1].span.end_line == c.line
+            out.append((index, trailing, c))
+        return out
+
+    def _fits(self, node: SExpr, col: int) -> bool:
+        return col + len(_flat(node)) <= WIDTH and not (isinstance(node, SList) and self._inside(node))
+
+    def module(self, items: tuple[SExpr, ...]) -> str:
+        out = _Out()
+        pos_items = sorted(
+            [(_start(i), "form", i) for i in items] + [((c.line, c.column), "comment", c) for c in self.comments
+                                                      if not any(_start(i) < (c.line, c.column) < _end(i)
+                                                                 for i in items)],
+            key=lambda t: t[0],
+        )
+        prev_end_line = None
+        prev_kind = None
+        for pos, kind, obj in pos_items:
+            line = pos[0]
+            if kind == "comment" and prev_end_line == line:
+                out.lines[-1] += "  " + obj.text  # trailing comment of a top-level form
+                continue
+            if prev_end_line is not None:
+                gap = line - prev_end_line > 1
+                if gap or (prev_kind == "form" and kind == "form"):
+                    out.lines.append("")
+            if kind == "comment":
+                out.lines.append(obj.text)
+                prev_end_line = line
+            else:
+                self._node(obj, out, 0, top=True)
+                out.newline(0)
+                prev_end_line = obj.span.end_line if obj.span else line
+            prev_kind = kind
+        text = "\n".join(out.lines).rstrip("\n")
+        return text + "\n" if text else ""
+
+    def top(self, node: SList) -> str:
+        out = _Out()
+        self._node(node, out, 0, top=True)
+        return out.finish()
+
+    def _node(self, node: SExpr, out: _Out, indent: int, top: bool = False) -> None:
+        if isinstance(node, Atom):
+            out.write(node.text)
+            return
+        if not top and self._fits(node, out.col):
+            out.write(_flat(node))
+            for c in self._inside(node):  # cannot happen (fits excludes comments); kept safe
+                out.trailing(c.text)
+            return
+        own = self._own(node)
+        items = node.items
+        if top and self._fits(node, out.col) and not own and _flat_form(node):
+            out.write(_flat(node))
+            return
+        if top and items and isinstance(items[0], Atom) and items[0].text in ast.FORM_KEYWORDS and \
+                self._has_fields(node):
+            self._form(node, own, out)
+            return
+        if top and self._fits(node, out.col) and not own:
+            out.write(_flat(node))
+            return
+        self._broken(node, own, out)
+
+    @staticmethod
+    def _has_fields(node: SList) -> bool:
+        return any(isinstance(i, Atom) and i.kind == "keyword" for i in node.items) or \
+            (isinstance(node.items[0], Atom) and node.items[0].text == "function")
+
+    def _sep(self, own, index: int, out: _Out, indent: int, same_line: bool) -> None:
+        """Separate item `index` from the one before: a space, or a line break (forced
+        when a comment sits between them). Trailing comments end the previous line."""
+        trailing = [c for i, t, c in own if i == index and t]
+        leading = [c for i, t, c in own if i == index and not t]
+        for c in trailing:
+            out.trailing(c.text)
+        if same_line and not trailing and not leading:
+            if out.cur and not out.cur.endswith(("(", " ")):
+                out.write(" ")
+            return
+        if out.cur.strip() or out.pending:
+            out.newline(indent)
+        for c in leading:
+            out.write(c.text)
+            out.newline(indent)
+
+    def _close(self, own, node: SList, out: _Out, indent: int) -> None:
+        """The closing paren; comments after the last item end the line after it."""
+        leading = [c for i, t, c in own if i == len(node.items) and not t]
+        if leading:
+            self._sep(own, len(node.items), out, indent, False)
+        out.write(")")
+        for i, t, c in own:
+            if i == len(node.items) and t:
+                out.trailing(c.text)
+
+    def _form(self, node: SList, own, out: _Out) -> None:
+        """``(keyword head`` then one ``:field value`` a line, or a function's body."""
+        items = node.items
+        out.write("(")
+        self._node(items[0], out, 1)
+        # the head (and, for functions, the parameter list) stay on the first line
+        first_line_items = 3 if items[0].text in ("function", "control") else 2
+        for j in range(1, min(first_line_items, len(items))):
+            self._sep(own, j, out, 2, True)
+            self._node(items[j], out, out.col)
+        i = first_line_items
+        while i < len(items):
+            self._sep(own, i, out, 2, False)
+            key = items[i]
+            if isinstance(key, Atom) and key.kind == "keyword" and i + 1 < len(items):
+                self._node(key, out, 2)
+                indent = out.col + 1
+                self._sep(own, i + 1, out, indent, True)
+                self._node(items[i + 1], out, out.col)
+                i += 2
+            else:
+                self._node(key, out, 2)
+                i += 1
+        self._close(own, node, out, 2)
+
+    def _broken(self, node: SList, own, out: _Out) -> None:
+        items = node.items
+        out.write("(")
+        base = out.col
+        if not items:
+            self._close(own, node, out, base)
+            return
+        head = items[0]
+        self._sep(own, 0, out, base, True)
+        self._node(head, out, base)
+        rest = list(range(1, len(items)))
+        if isinstance(head, Atom) and head.kind == "symbol" and rest:
+            pattern = any(isinstance(items[k], Atom) and items[k].kind == "attribute" for k in rest)
+            align = out.col + 1
+            k = rest[0]
+            first = True
+            while k < len(items):
+                self._sep(own, k, out, align, first)
+                first = False
+                self._node(items[k], out, align)
+                if pattern and isinstance(items[k], Atom) and items[k].kind == "attribute" \
+                        and k + 1 < len(items):
+                    self._sep(own, k + 1, out, out.col + 1, True)
+                    self._node(items[k + 1], out, out.col)
+                    k += 2
+                else:
+                    k += 1
+            self._close(own, node, out, align)
+            return
+        for k in rest:
+            self._sep(own, k, out, base, False)
+            self._node(items[k], out, base)
+        self._close(own, node, out, base)

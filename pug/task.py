@@ -1,0 +1,153 @@
+"""Task planning (paper §2.2, §3.3, §4.4): means-ends analysis from the goals.
+
+For a goal whose veracity is below its threshold, retrieve the skills whose :target
+matches it (negated targets for negated goals) and instantiate them. The §3.3
+principles decide what runs:
+
+  * an intention whose affordance (the veracity of its :conditions) is 0 is not
+    executed; instead its conditions become subgoals, pursued by other skills;
+  * one whose affordance lies strictly between 0 and 1 is executed *and* its
+    conditions become subgoals, so a supporting skill runs in parallel.
+
+A supporting skill may not set a control attribute already set by an intention above
+it in the same branch: controls add up, so it would fight the skill it serves
+(docs/semantics.md). The result is an AND tree of goals and intentions; the executing
+intentions form the motion plan handed to motion planning. A goal with no skill is a
+*retrieval failure*: an event, and the point where learning hooks in.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from pug.beliefs import BeliefState
+from pug.state import Goal, Intention, StateProcessor, goal_of
+
+MAX_DEPTH = 6
+FULL = 1.0 - 1e-9  # a subgoal counts as achieved at (numerically) full veracity
+
+
+@dataclass
+class IntentionNode:
+    intention: Intention
+    affordance: float
+    executing: bool
+    subgoals: list[GoalNode] = field(default_factory=list)
+
+
+@dataclass
+class GoalNode:
+    goal: Goal
+    veracity: float
+    options: list[IntentionNode] = field(default_factory=list)
+    retrieval_failed: bool = False
+
+    def executing(self) -> list[Intention]:
+        out: list[Intention] = []
+        for opt in self.options:
+            if opt.executing:
+                out.append(opt.intention)
+            for sub in opt.subgoals:
+                out.extend(sub.executing())
+        return out
+
+    def lines(self, indent: int = 0) -> list[str]:
+        """The tree as text: goals and the intentions serving them."""
+        pad = "  " * indent
+        mark = " (no skill)" if self.retrieval_failed else ""
+        out = [f"{pad}{self.goal.text()} v={self.veracity:.3f}{mark}"]
+        for opt in self.options:
+            state = "run" if opt.executing else "wait"
+            out.append(f"{pad}  AND {opt.intention.text()} affordance={opt.affordance:.3f} [{state}]")
+            for sub in opt.subgoals:
+                out.extend(sub.lines(indent + 2))
+        return out
+
+
+# learner hook: (goal, state, excluded control attributes, where) -> learned anything?
+LearnHook = Callable[[Goal, BeliefState, frozenset, str], bool]
+FailureHook = Callable[[Goal, str], None]
+
+
+class TaskPlanner:
+    def __init__(self, processor: StateProcessor, *, on_failure: FailureHook | None = None,
+                 learner: LearnHook | None = None) -> None:
+        self.processor = processor
+        self.on_failure = on_failure
+        self.learner = learner
+        self.learned = False  # set when the learner added knowledge during a pass
+
+    def plan(self, goals: list[Goal], state: BeliefState, threshold: float) -> list[GoalNode]:
+        self.learned = False
+        return [self.expand(g, state, threshold, 0, frozenset(), (), "task-planning") for g in goals]
+
+    def expand(self, goal: Goal, state: BeliefState, threshold: float, depth: int,
+               used: frozenset, path: tuple, where: str) -> GoalNode:
+        v = goal.veracity(state)
+        node = GoalNode(goal, v)
+        if v >= threshold or goal in path or depth > MAX_DEPTH:
+            return node
+        candidates = self.retrieve(goal, state, used)
+        if not candidates:
+            node.retrieval_failed = True
+            if self.on_failure is not None:
+                self.on_failure(goal, where)
+            if self.learner is not None and self.learner(goal, state, used, where):
+                self.learned = True
+            return node
+        scored = [(self.processor.skills[i.skill].affordance(i, state), i) for i in candidates]
+        runnable = self._best_per_control([(a, i) for a, i in scored if a > 0.0])
+        path = (*path, goal)
+        if runnable:
+            for a, i in runnable:
+                opt = IntentionNode(i, a, True)
+                if a < FULL:
+                    opt.subgoals = self.subgoals(i, state, depth, used, path, where)
+                node.options.append(opt)
+            return node
+        # principle 1: no skill can act yet; pursue the conditions of the first that can be helped
+        fallback = None
+        for a, i in scored:
+            opt = IntentionNode(i, a, False, self.subgoals(i, state, depth, used, path, where))
+            if any(sub.executing() for sub in opt.subgoals):
+                node.options.append(opt)
+                return node
+            fallback = fallback or opt
+        if fallback is not None:
+            node.options.append(fallback)
+        return node
+
+    def subgoals(self, intention: Intention, state: BeliefState, depth: int, used: frozenset,
+                 path: tuple, where: str) -> list[GoalNode]:
+        cskill = self.processor.skills[intention.skill]
+        env = intention.bindings()
+        used = used | cskill.control_attrs
+        out = []
+        for cond in cskill.conditions:
+            if not cond.is_concept:
+                continue
+            sub = goal_of(cond.condition, env)
+            if sub.veracity(state) < FULL:
+                out.append(self.expand(sub, state, FULL, depth + 1, used, path, where))
+        return out
+
+    def retrieve(self, goal: Goal, state: BeliefState, used: frozenset) -> list[Intention]:
+        """Instances of the skills whose target matches the goal, avoiding used controls."""
+        out = []
+        for skill in self.processor.kb.skills_for(goal.predicate, goal.negated):
+            cskill = self.processor.skills.get(skill.name)
+            if cskill is None or cskill.control_attrs & used:
+                continue
+            out.extend(cskill.instances(state, goal))
+        return out
+
+    def _best_per_control(self, scored: list[tuple[float, Intention]]) -> list[tuple[float, Intention]]:
+        """Among runnable intentions for one goal, keep the one with the highest
+        affordance per set of control attributes (ties: definition order)."""
+        best: dict[frozenset, tuple[float, Intention]] = {}
+        for a, i in scored:
+            key = self.processor.skills[i.skill].control_attrs
+            if key not in best or a > best[key][0]:
+                best[key] = (a, i)
+        return list(best.values())
