@@ -56,6 +56,8 @@ class Agent:
         self.goals: list[Goal] = [goal_of(g) for g in scenario.goals]
         self.reporter = reporter
         self.cycle = 0
+        self._failing_now: set = set()
+        self._failing_before: set = set()
         self._compile()
 
     # ------------------------------------------------------------ compiled layers
@@ -68,6 +70,10 @@ class Agent:
         self.version = self.kb.version
 
     def _retrieval_failure(self, goal: Goal, where: str) -> None:
+        key = (goal, where)
+        self._failing_now.add(key)
+        if key in self._failing_before:
+            return  # already reported while it keeps failing
         self.trace.emit("retrieval-failure", cycle=self.cycle, goal=goal.text(), where=where)
         if self.reporter:
             self.reporter.retrieval_failure(self.cycle, goal, where)
@@ -89,6 +95,7 @@ class Agent:
             state = self.inference.infer(percepts)
             if self._achieved(state):
                 achieved, reason = True, "goals achieved"
+                self._intention_events(previous, [], [], state)
                 self._emit_cycle(state, {}, [])
                 break
             if self.cycle == self.max_cycles:
@@ -98,7 +105,9 @@ class Agent:
                 reason = "out of fuel"
                 self._emit_cycle(state, {}, [])
                 break
+            self._failing_before, self._failing_now = self._failing_now | self._failing_before, set()
             intentions, trees, state = self._plan(percepts, state)
+            self._failing_before = self._failing_now
             controls = self.processor.controls(intentions, state)
             self._intention_events(previous, intentions, trees, state)
             previous = {i: i.text() for i in intentions}

@@ -30,9 +30,10 @@ class Session:
     scenario_file: str
     agent: Agent
     learner: object | None
+    kb_files: list[str]  # loaded files that hold knowledge but no scenario
 
 
-def load_scenario(scenario_path: str | Path, kb_paths=()) -> tuple[KnowledgeBase, ast.Scenario]:
+def load_scenario(scenario_path: str | Path, kb_paths=()) -> tuple[KnowledgeBase, ast.Scenario, list[str]]:
     loader = Loader()
     loader.load(scenario_path)
     for p in kb_paths:
@@ -49,12 +50,13 @@ def load_scenario(scenario_path: str | Path, kb_paths=()) -> tuple[KnowledgeBase
     if scenario.world not in WORLDS:
         raise PugError(scenario.span, f"unknown world '{scenario.world}'; known: {', '.join(WORLDS)}",
                        source=kb.sources.get(scenario.span.file) if scenario.span else None)
-    return kb, scenario
+    kb_files = [m.file for m in loader.modules if not any(isinstance(f, ast.Scenario) for f in m.forms)]
+    return kb, scenario, kb_files
 
 
 def make_session(scenario_path, kb_paths=(), *, learn: bool = True, trace_stream=None,
                  max_cycles: int | None = None, reporter=None) -> Session:
-    kb, scenario = load_scenario(scenario_path, kb_paths)
+    kb, scenario, kb_files = load_scenario(scenario_path, kb_paths)
     world = WORLDS[scenario.world](scenario, kb)
     learner = None
     if learn:
@@ -64,7 +66,7 @@ def make_session(scenario_path, kb_paths=(), *, learn: bool = True, trace_stream
                           trace=Trace(trace_stream))
     agent = Agent(kb, scenario, world, learner=learner, trace=Trace(trace_stream),
                   max_cycles=max_cycles, reporter=reporter)
-    return Session(kb, scenario, str(scenario_path), agent, learner)
+    return Session(kb, scenario, str(scenario_path), agent, learner, kb_files)
 
 
 def run(session: Session) -> RunResult:

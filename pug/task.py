@@ -114,6 +114,13 @@ class TaskPlanner:
                 node.options.append(opt)
                 return node
             fallback = fallback or opt
+        # the skills we have cannot help here (e.g. a right turn for an object on the
+        # left): a retrieval failure too, so the learner may add one that can (§4.4)
+        node.retrieval_failed = True
+        if self.on_failure is not None:
+            self.on_failure(goal, where)
+        if self.learner is not None and self.learner(goal, state, used, where):
+            self.learned = True
         if fallback is not None:
             node.options.append(fallback)
         return node
@@ -124,6 +131,8 @@ class TaskPlanner:
         env = intention.bindings()
         used = used | cskill.control_attrs
         out = []
+        if used >= self.processor.kb.control_attrs():
+            return out  # every control is taken higher in this branch: nothing could serve
         for cond in cskill.conditions:
             if not cond.is_concept:
                 continue

@@ -10,10 +10,10 @@ class Trace:
     def __init__(self, stream: IO[str] | None) -> None:
         self.stream = stream
 
-    def emit(self, kind: str, **fields) -> None:
+    def emit(self, record_type: str, /, **fields) -> None:
         if self.stream is None:
             return
-        record = {"type": kind, **fields}
+        record = {"type": record_type, **fields}
         self.stream.write(json.dumps(record, sort_keys=False, default=_plain, allow_nan=False) + "\n")
 
 

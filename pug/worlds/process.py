@@ -1,17 +1,30 @@
 """process: a world whose true dynamics are the knowledge base's own processes.
 
 Entities are exactly as the scenario lists them, and the agent perceives them as they
-are. Each step sets the commanded control attributes (uncommanded ones fall to zero),
-matches every process against the entities (and beliefs, for processes with
-conditions), and adds the summed increments. A domain written only in .pug runs here
-with no Python added.
+are (every attribute, including the current control values). A domain written only in
+.pug runs here with no Python added.
+
+Each step:
+
+1. every control attribute the knowledge base declares with `(control TYPE ^ATTR :max M)`
+   is set on the entities that have it (or are commanded): the commanded value clamped
+   to [-M, M], or 0 when nothing commands it this cycle;
+2. every process is matched against the entities (and, for processes with :conditions,
+   the beliefs inferred from them), and its :changes give increments;
+3. increments to one attribute add up, and x' = x + the sum (CONTRACT §3).
+
+An entity whose type has a declared control but lacks the attribute starts with it at 0.
+The run is "out of fuel" when some entity has a ^fuel attribute and every ^fuel is <= 0.
+
+`history` holds the ground truth before the first step and after each one (as in
+rover2d), so `history[k]` is the state the agent saw on cycle k.
 """
 
 from __future__ import annotations
 
 import copy
 
-from pug.beliefs import Inference, Percepts
+from pug.beliefs import BeliefState, Inference, Percepts
 from pug.state import Controls, StateProcessor, apply_increments, with_controls
 from pug.worlds.base import WorldEvent, entity_rows
 
@@ -20,31 +33,48 @@ class ProcessWorld:
     def __init__(self, scenario, kb) -> None:
         self.scenario = scenario
         self.kb = kb
-        self.inference = Inference(kb)
-        self.dynamics = StateProcessor(kb, self.inference)
-        self.control_attrs = kb.control_attrs()
+        self._compile()
         self.reset()
+
+    def _compile(self) -> None:
+        self.inference = Inference(self.kb)
+        self.dynamics = StateProcessor(self.kb, self.inference)
+        self.control_attrs = self.kb.control_attrs()
+        self.limits = {key: c.max for key, c in self.kb.controls.items()}  # (type, attr) -> max
+        self.needs_beliefs = any(p.conditions for p in self.dynamics.processes)
+        self.version = self.kb.version
 
     def reset(self) -> None:
         self.entities: Percepts = {}
+        self.types: dict[object, str] = {}
         for etype, attrs in entity_rows(self.scenario.entities):
-            for a in self.control_attrs:
-                if (etype, a) in self.kb.controls:
-                    attrs.setdefault(a, 0.0)
+            for etype2, attr in self.kb.controls:
+                if etype2 == etype:
+                    attrs.setdefault(attr, 0.0)
             self.entities.setdefault(etype, []).append(attrs)
+            self.types[attrs.get("id")] = etype
         self.controls: Controls = {}
+        self.history: list[dict] = [self.truth()]
 
     def perceive(self) -> Percepts:
         return copy.deepcopy(self.entities)
 
     def act(self, controls: Controls) -> None:
-        self.controls = dict(controls)
+        """Commanded controls for the next step, clamped to their declared maxima."""
+        out: Controls = {}
+        for (ident, attr), value in controls.items():
+            m = self.limits.get((self.types.get(ident), attr))
+            value = float(value)
+            out[(ident, attr)] = value if m is None else max(-m, min(m, value))
+        self.controls = out
 
     def step(self) -> list[WorldEvent]:
+        if self.kb.version != self.version:  # learned knowledge: concepts processes may test
+            self._compile()
         current = with_controls(self.entities, self.controls, self.control_attrs)
-        state = self.inference.infer(current) if any(p.conditions for p in self.dynamics.processes) \
-            else _bare(current)
+        state = self.inference.infer(current) if self.needs_beliefs else BeliefState(current)
         self.entities = apply_increments(current, self.dynamics.predict(state))
+        self.history.append(self.truth())
         return []
 
     def truth(self) -> dict[object, dict]:
@@ -55,10 +85,6 @@ class ProcessWorld:
         return out
 
     def out_of_fuel(self) -> bool:
-        return False
-
-
-def _bare(percepts: Percepts):
-    from pug.beliefs import BeliefState
-
-    return BeliefState(percepts)
+        fuels = [e["fuel"] for rows in self.entities.values() for e in rows
+                 if isinstance(e.get("fuel"), (int, float))]
+        return bool(fuels) and all(f <= 0.0 for f in fuels)

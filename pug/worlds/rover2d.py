@@ -1,13 +1,29 @@
 """rover2d: the paper's §5.1 world (CONTRACT §4).
 
-Ground truth is Cartesian: ^x ^y, and ^heading in degrees counter-clockwise from +x.
-The agent perceives itself (radius, fuel, current controls) and every object
-egocentrically: ^distance between centres and ^angle in degrees, positive to the
-robot's right. Each step the robot first moves ^move-rate along its heading, then
-turns right by ^turn-rate (heading decreases), which is exactly what the rover
-knowledge base's processes predict. A move that would overlap an object is refused
-and, for an obstacle, reported as a collision; the robot stays inside the 10 x 10
-world. Moving burns one unit of fuel per unit of distance.
+Ground truth is Cartesian: ^x ^y, and ^heading in degrees counter-clockwise from +x, in
+a 10 x 10 square. The agent perceives each robot (its ^id, ^radius, ^fuel and current
+controls; never its own coordinates) and every object egocentrically from the first
+robot: ^distance between centres and ^angle in degrees, in (-180, 180], positive when
+the object is to the robot's right.
+
+Each step, per robot:
+
+1. the commanded ^move-rate (clamped to +-0.1, and to the fuel left) moves the robot
+   along its heading; the position is then kept inside the world (a robot pushing
+   against an edge slides along it);
+2. a move that would make the robot overlap an object more than it already does is
+   refused (the robot stays put). Touching an *obstacle* this way is a collision,
+   reported once per contact: it is reported again only after a step without contact.
+   Moving away from an overlap is always allowed, so a robot can never be trapped;
+3. fuel falls by the distance actually travelled (one unit per unit);
+4. the commanded ^turn-rate (clamped to +-5 degrees) turns the robot right: heading
+   decreases by it, so every object's ^angle changes by -t.
+
+Step 1 then 4 is exactly what the rover knowledge base's processes predict
+(move-wrt-object with *dd and *da, then turn-wrt-object), away from edges and objects.
+
+`history` holds the ground truth (`truth()`) before the first step and after each one,
+so `history[k]` is the state the agent saw on cycle k; plots are drawn from it.
 """
 
 from __future__ import annotations
@@ -21,7 +37,11 @@ from pug.worlds.base import WorldEvent, entity_rows
 SIZE = 10.0
 MAX_MOVE = 0.1
 MAX_TURN = 5.0
-GEOMETRY = ("x", "y", "heading")
+ROBOT_RADIUS = 0.15
+OBJECT_RADIUS = 0.4
+FUEL = 50.0
+GEOMETRY = ("x", "y", "heading")  # ground truth the robot does not perceive of itself
+_ROBOT_FLOATS = ("fuel", "move-rate", "turn-rate", "radius")
 
 
 class Rover2D:
@@ -36,68 +56,69 @@ class Rover2D:
             attrs = dict(attrs)
             if etype == "robot":
                 attrs.setdefault("heading", 0.0)
-                attrs.setdefault("radius", 0.15)
-                attrs.setdefault("fuel", 50.0)
+                attrs.setdefault("radius", ROBOT_RADIUS)
+                attrs.setdefault("fuel", FUEL)
                 attrs["move-rate"] = 0.0
                 attrs["turn-rate"] = 0.0
                 self.robots.append(attrs)
             else:
-                attrs.setdefault("radius", 0.4)
+                attrs.setdefault("radius", OBJECT_RADIUS)
                 attrs["_etype"] = etype
                 self.objects.append(attrs)
         self.contacts: set[tuple] = set()
+        self.history: list[dict] = [self.truth()]
 
+    # ------------------------------------------------------------ perception
     def perceive(self) -> Percepts:
         robots, objects = [], {}
         for r in self.robots:
-            robots.append({k: float(v) if k in ("fuel", "move-rate", "turn-rate", "radius") else v
-                           for k, v in r.items() if k not in GEOMETRY})
+            robots.append({k: float(v) if k in _ROBOT_FLOATS else v for k, v in r.items() if k not in GEOMETRY})
         robot = self.robots[0] if self.robots else None
         for o in self.objects:
             row = {k: v for k, v in o.items() if k not in ("x", "y", "_etype")}
             if robot is not None:
-                dx, dy = o["x"] - robot["x"], o["y"] - robot["y"]
-                row["distance"] = math.hypot(dx, dy)
-                bearing = math.degrees(math.atan2(dy, dx))
-                row["angle"] = _wrap(robot["heading"] - bearing)
+                row["distance"], row["angle"] = egocentric(robot, o)
             objects.setdefault(o["_etype"], []).append(row)
         return {"robot": robots, **objects}
 
+    # ------------------------------------------------------------ action
     def act(self, controls: Controls) -> None:
+        """Set each robot's controls for the next step; uncommanded ones are zero."""
         for r in self.robots:
             m = controls.get((r["id"], "move-rate"), 0.0)
             t = controls.get((r["id"], "turn-rate"), 0.0)
-            r["move-rate"] = max(-MAX_MOVE, min(MAX_MOVE, m))
-            r["turn-rate"] = max(-MAX_TURN, min(MAX_TURN, t))
+            r["move-rate"] = _clamp(float(m), MAX_MOVE)
+            r["turn-rate"] = _clamp(float(t), MAX_TURN)
 
     def step(self) -> list[WorldEvent]:
         events = []
+        touching: set[tuple] = set()
         for r in self.robots:
             m = r["move-rate"] if r["fuel"] > 0.0 else 0.0
             if abs(m) > r["fuel"]:
                 m = math.copysign(r["fuel"], m)
             h = math.radians(r["heading"])
-            x = r["x"] + m * math.cos(h)
-            y = r["y"] + m * math.sin(h)
-            x = min(max(x, r["radius"]), SIZE - r["radius"])
-            y = min(max(y, r["radius"]), SIZE - r["radius"])
+            x = min(max(r["x"] + m * math.cos(h), r["radius"]), SIZE - r["radius"])
+            y = min(max(r["y"] + m * math.sin(h), r["radius"]), SIZE - r["radius"])
             blocked = False
-            touching = set()
             for o in self.objects:
-                gap = math.hypot(o["x"] - x, o["y"] - y) - (r["radius"] + o["radius"])
-                if gap < 0.0:
+                reach = r["radius"] + o["radius"]
+                gap = math.hypot(o["x"] - x, o["y"] - y) - reach
+                if gap < 0.0 and gap < math.hypot(o["x"] - r["x"], o["y"] - r["y"]) - reach:
                     blocked = True
                     if o.get("type") == "obstacle":
                         touching.add((r["id"], o["id"]))
-            for pair in sorted(touching - self.contacts, key=str):
-                events.append(WorldEvent("collision", pair))
-            self.contacts = touching
             if not blocked:
-                r["fuel"] = max(0.0, r["fuel"] - abs(math.hypot(x - r["x"], y - r["y"])))
+                r["fuel"] = max(0.0, r["fuel"] - math.hypot(x - r["x"], y - r["y"]))
                 r["x"], r["y"] = x, y
-            r["heading"] = _wrap(r["heading"] - r["turn-rate"])
+            r["heading"] = wrap180(r["heading"] - r["turn-rate"])
+        for pair in sorted(touching - self.contacts, key=str):
+            events.append(WorldEvent("collision", pair))
+        self.contacts = touching
+        self.history.append(self.truth())
         return events
 
+    # ------------------------------------------------------------ observation
     def truth(self) -> dict[object, dict]:
         out = {}
         for r in self.robots:
@@ -110,8 +131,20 @@ class Rover2D:
         return bool(self.robots) and all(r["fuel"] <= 0.0 for r in self.robots)
 
 
-def _wrap(a: float) -> float:
+def egocentric(robot: dict, obj: dict) -> tuple[float, float]:
+    """(distance between centres, angle in degrees, positive to the robot's right)."""
+    dx, dy = obj["x"] - robot["x"], obj["y"] - robot["y"]
+    bearing = math.degrees(math.atan2(dy, dx))
+    return math.hypot(dx, dy), wrap180(robot["heading"] - bearing)
+
+
+def wrap180(a: float) -> float:
+    """An angle in degrees brought into (-180, 180]."""
     r = math.fmod(a + 180.0, 360.0)
     if r <= 0.0:
         r += 360.0
     return r - 180.0
+
+
+def _clamp(v: float, m: float) -> float:
+    return max(-m, min(m, v))

@@ -1,0 +1,147 @@
+"""Symbolic work on expressions for the learner: substitution, renaming, inlining
+binds, constant folding, and the *graded core* of a veracity expression.
+
+The graded core (docs/semantics.md, §4.3): a veracity such as
+``(cond ((> ?b 10) 0) ((<= ?b 0) 1) (t (/ (- 10 ?b) 10)))`` is a clipped version of one
+graded expression, here ``(/ (- 10 ?b) 10)``. Progress toward a concept is measured on
+that core, so a step can count as progress even where the veracity itself is clipped
+at 0 (the paper's turn-and-approach needs exactly this: the move skill's affordance is 0
+at 90 degrees, yet turning makes progress toward it).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+from pug.expr import FUNCTIONS
+from pug.syntax import ast
+
+
+def substitute(e: ast.Expr, mapping: Mapping[str, ast.Expr]) -> ast.Expr:
+    """Replace variables by expressions (simultaneously)."""
+    match e:
+        case ast.Var(name=n):
+            return mapping.get(n, e)
+        case ast.Call(op=op, args=args):
+            return ast.Call(op, tuple(substitute(a, mapping) for a in args))
+        case ast.Cond(clauses=cs):
+            return ast.Cond(tuple(ast.CondClause(substitute(c.test, mapping), substitute(c.value, mapping))
+                                  for c in cs))
+    return e
+
+
+def rename_value(v: ast.Value, names: Mapping[str, str]) -> ast.Value:
+    if isinstance(v, ast.Tuple):
+        return ast.Tuple(tuple(rename_value(i, names) for i in v.items))
+    return substitute(v, {k: ast.Var(n) for k, n in names.items()})
+
+
+def rename_pattern(p: ast.Pattern, names: Mapping[str, str]) -> ast.Pattern:
+    return ast.Pattern(p.type, tuple(ast.Slot(s.attr, rename_value(s.value, names)) for s in p.slots))
+
+
+def rename_condition(c: ast.Condition, names: Mapping[str, str]) -> ast.Condition:
+    if isinstance(c, ast.Not):
+        return ast.Not(rename_pattern(c.pattern, names))
+    return rename_pattern(c, names)
+
+
+def inline_binds(e: ast.Expr, binds: tuple[ast.Bind, ...]) -> ast.Expr:
+    """The expression with every bound variable replaced by its (inlined) definition."""
+    defs: dict[str, ast.Expr] = {}
+    for b in binds:
+        defs[b.var] = substitute(b.expr, defs)
+    return substitute(e, defs)
+
+
+def is_constant(e: ast.Expr) -> bool:
+    match e:
+        case ast.Num() | ast.Str():
+            return True
+        case ast.Sym(name=n):
+            return not n.startswith("$")
+        case ast.Call(op=op, args=args):
+            return (op in FUNCTIONS or op in _ARITH) and all(is_constant(a) for a in args)
+    return False
+
+
+_ARITH = {"+", "-", "*", "/"}
+
+
+def graded_core(e: ast.Expr) -> ast.Expr:
+    """The graded expression a veracity clips (see module docstring)."""
+    match e:
+        case ast.Cond(clauses=cs):
+            graded = [c.value for c in cs if not is_constant(c.value)]
+            if graded:
+                return graded_core(graded[-1])
+            return e
+        case ast.Call(op="min" | "max", args=args):
+            graded = [a for a in args if not is_constant(a)]
+            if len(graded) == 1:
+                return graded_core(graded[0])
+        case ast.Call(op="clamp", args=args):
+            return graded_core(args[0])
+    return e
+
+
+def fold(e: ast.Expr) -> ast.Expr:
+    """Light simplification for readable learned knowledge: fold constant arithmetic,
+    drop additions of 0 and multiplications by 1."""
+    match e:
+        case ast.Call(op=op, args=args):
+            args = tuple(fold(a) for a in args)
+            if op in _ARITH and args and all(isinstance(a, ast.Num) for a in args):
+                vals = [float(a.value) for a in args]
+                try:
+                    if op == "+":
+                        v = sum(vals)
+                    elif op == "*":
+                        v = math.prod(vals)
+                    elif op == "-":
+                        v = -vals[0] if len(vals) == 1 else vals[0] - sum(vals[1:])
+                    else:
+                        v = vals[0]
+                        for x in vals[1:]:
+                            v /= x
+                    return ast.Num(v)
+                except ZeroDivisionError:
+                    return ast.Call(op, args)
+            if op == "+":
+                kept = tuple(a for a in args if not (isinstance(a, ast.Num) and a.value == 0))
+                if len(kept) == 1:
+                    return kept[0]
+                return ast.Call(op, kept) if kept else ast.Num(0.0)
+            if op == "*" and any(isinstance(a, ast.Num) and a.value == 0 for a in args):
+                return ast.Num(0.0)
+            if op == "*":
+                kept = tuple(a for a in args if not (isinstance(a, ast.Num) and a.value == 1))
+                if len(kept) == 1:
+                    return kept[0]
+                return ast.Call(op, kept) if kept else ast.Num(1.0)
+            return ast.Call(op, args)
+        case ast.Cond(clauses=cs):
+            return ast.Cond(tuple(ast.CondClause(fold(c.test), fold(c.value)) for c in cs))
+    return e
+
+
+def pattern_vars(p: ast.Pattern) -> dict[str, str]:
+    """Variables a pattern binds: var -> attribute."""
+    out: dict[str, str] = {}
+    for s in p.slots:
+        if isinstance(s.value, ast.Var):
+            out[s.value.name] = s.attr
+        elif isinstance(s.value, ast.Tuple):
+            for i in s.value.items:
+                if isinstance(i, ast.Var):
+                    out[i.name] = s.attr
+    return out
+
+
+def id_vars(value: ast.Value | None) -> list[str]:
+    if isinstance(value, ast.Var):
+        return [value.name]
+    if isinstance(value, ast.Tuple):
+        return [i.name for i in value.items if isinstance(i, ast.Var)]
+    return []
