@@ -14,7 +14,8 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 
 from pug.errors import PugError
-from pug.expr import Compiled, FunctionLibrary, compile_expr
+from pug.expr import _FAULTS, Compiled, FunctionLibrary, compile_expr
+from pug.joins import compile_concept, compile_motive
 from pug.memory import KnowledgeBase
 from pug.syntax import ast
 
@@ -239,9 +240,18 @@ class CConcept:
         self.head = CPattern(concept.head)
         self.head_slots = tuple((s.attr, s.value) for s in concept.head.slots)
         self.depends = {c.pattern.type for c in self.conditions if c.is_concept}
+        self.fast = compile_concept(concept, library, concept_names, Belief)
 
     def infer(self, state: BeliefState) -> None:
         table = state.beliefs.setdefault(self.name, {})
+        try:
+            self.fast(state.percepts, state.beliefs, table)
+            return
+        except _FAULTS:
+            table.clear()  # rerun the reference path: it reports where and with what
+        self.infer_generic(state, table)
+
+    def infer_generic(self, state: BeliefState, table: dict) -> None:
         for env in match_elements(self.elements, state.percepts, {}):
             for env2, v_conds in match_conditions(self.conditions, state, env):
                 env3 = bind_all(self.binds, env2)
@@ -281,6 +291,20 @@ class CMotive:
         self.conditions = tuple(CCondition(c, concept_names) for c in motive.conditions)
         self.binds = tuple((b.var, compile_expr(b.expr, library)) for b in motive.binds)
         self.function = compile_expr(motive.function, library)
+        self.fast = compile_motive(motive, library, concept_names)
+
+    def apply(self, state: BeliefState) -> None:
+        """Add this motive's utilities to the beliefs it applies to."""
+        table = state.beliefs.get(self.head.type)
+        if not table:
+            return
+        try:
+            gains = [(b, self.fast(state.percepts, state.beliefs, b)) for b in table.values() if b.veracity > 0.0]
+        except _FAULTS:
+            gains = list(self.utilities(state))
+        for belief, utility in gains:
+            if utility is not None:
+                belief.utility += utility
 
     def utilities(self, state: BeliefState) -> Iterator[tuple[Belief, float]]:
         """(belief, utility) for each belief this motive applies to; utility is the
@@ -341,8 +365,7 @@ class Inference:
             if only is None or concept.name in only:
                 concept.infer(state)
         for motive in self.motives:
-            for belief, utility in motive.utilities(state):
-                belief.utility += utility
+            motive.apply(state)
         return state
 
     def needed_for(self, names: set[str]) -> set[str]:

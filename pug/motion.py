@@ -1,17 +1,149 @@
-"""Motion planning (placeholder until simulation lands): the task plan's intentions."""
+"""Motion planning (paper §2.2, §5.4): greedy search through intention sets, starting
+from the task plan's intentions, each candidate judged by its simulated utility.
+
+When simulation predicts a belief with negative utility (a collision), the planner
+introduces a maintenance subgoal on the concept that leads to it: the negation of each
+concept in that belief's :conditions (the paper's (not (in-collision-cone ...))), or of
+the belief itself when it has none. Skills for the subgoal are retrieved — and, when
+none exist, learned — through the task planner's means-ends machinery (a retrieval
+failure 'where' motion-planning). A search step adds the intentions serving one
+maintenance subgoal, or drops one intention with the intentions that support it
+(never one serving a goal directly: standing still must not look like a plan); the best
+improving step is taken until none improves. The goals' final veracity breaks ties.
+
+The chosen set is a commitment: while the task plan's own intentions are predicted
+safe they run as they are; otherwise the last motion plan is kept as long as its
+simulation predicts no harm, and the search runs again only when it does.
+"""
 
 from __future__ import annotations
 
+from pug.beliefs import Belief, BeliefState, instantiate
+from pug.simulate import Simulator, Trajectory
+from pug.state import Goal, Intention, StateProcessor
+from pug.syntax import ast
+from pug.task import FULL, GoalNode, TaskPlanner
+
+MAX_STEPS = 4
+PROGRESS_WEIGHT = 1.0  # weight of the goals' final veracity in a trajectory's value
+
+
+def supporters(nodes: list[GoalNode]) -> dict[Intention, set[Intention]]:
+    """intention -> the intentions in its subgoal subtrees (those that serve it)."""
+    out: dict[Intention, set[Intention]] = {}
+
+    def walk(node: GoalNode) -> None:
+        for opt in node.options:
+            below: set[Intention] = set()
+            for sub in opt.subgoals:
+                below.update(sub.executing())
+                walk(sub)
+            out.setdefault(opt.intention, set()).update(below)
+
+    for n in nodes:
+        walk(n)
+    return out
+
 
 class MotionPlanner:
-    def __init__(self, processor, task, threshold) -> None:
+    def __init__(self, processor: StateProcessor, task: TaskPlanner, threshold: float,
+                 simulator: Simulator | None = None) -> None:
         self.processor = processor
         self.task = task
+        self.threshold = threshold
+        self.simulator = simulator or Simulator(processor)
+        self.maintenance: list[GoalNode] = []  # subgoals introduced on the last search
+        self.committed: list[Intention] = []
 
-    def plan(self, trees, state):
+    def value(self, trajectory: Trajectory, goals: list[Goal]) -> float:
+        final = trajectory.states[-1] if trajectory.states else None
+        progress = sum(g.veracity(final) for g in goals) if final is not None else 0.0
+        return trajectory.utility + PROGRESS_WEIGHT * progress
+
+    def plan(self, trees: list[GoalNode], state: BeliefState) -> list[Intention]:
+        goals = [t.goal for t in trees]
+        base: list[Intention] = []
+        for tree in trees:
+            for i in tree.executing():
+                if i not in base:
+                    base.append(i)
+        if not self.processor.kb.motives:
+            return base
+        trajectory = self.simulator.rollout(state, base, goals, self.threshold)
+        if not trajectory.negatives:
+            self.committed = base
+            return base
+        kept = self._still_valid(self.committed, base, state)
+        if kept and kept != base:
+            t = self.simulator.rollout(state, kept, goals, self.threshold)
+            if not t.negatives:
+                self.committed = kept
+                return kept
+        self.committed = self.search(trees, state, base, trajectory, goals)
+        return self.committed
+
+    def _still_valid(self, committed: list[Intention], base: list[Intention], state: BeliefState) -> list[Intention]:
+        """The last motion plan, with the task plan's current intentions in front."""
+        skills = self.processor.skills
+        extra = [i for i in committed if i not in base and i.skill in skills
+                 and i.target.veracity(state) < FULL]
+        return base + extra if extra else []
+
+    def search(self, trees, state, base, trajectory, goals) -> list[Intention]:
+        roots = {opt.intention for tree in trees for opt in tree.options if opt.executing}
+        self.maintenance = []
+        current, best = base, self.value(trajectory, goals)
+        options = self._maintenance_options(trajectory.first_negatives(), state)
+        for _ in range(MAX_STEPS):
+            support = supporters(list(trees) + self.maintenance)
+            candidates: list[list[Intention]] = []
+            for group in options:
+                extra = [i for i in group if i not in current]
+                if extra:
+                    candidates.append(current + extra)
+            for i in current:
+                if i not in roots:
+                    gone = {i} | support.get(i, set())
+                    candidates.append([j for j in current if j not in gone])
+            scored = []
+            for cand in candidates:
+                t = self.simulator.rollout(state, cand, goals, self.threshold)
+                scored.append((self.value(t, goals), cand))
+                for b in t.first_negatives():  # new dangers met on the way
+                    for group in self._maintenance_options([b], state):
+                        if group not in options:
+                            options.append(group)
+            if not scored:
+                break
+            value, cand = max(scored, key=lambda s: s[0])
+            if value <= best + 1e-9:
+                break
+            current, best = cand, value
+        return current
+
+    def _maintenance_options(self, negatives: list[Belief], state: BeliefState) -> list[list[Intention]]:
+        """For each predicted negative belief, the intentions serving its maintenance subgoals."""
+        groups: list[list[Intention]] = []
+        for belief in negatives:
+            for goal in self.maintenance_goals(belief):
+                if any(node.goal == goal for node in self.maintenance):
+                    continue
+                node = self.task.expand(goal, state, FULL, 0, frozenset(), (), "motion-planning")
+                self.maintenance.append(node)
+                group = node.executing()
+                if group:
+                    groups.append(group)
+        return groups
+
+    def maintenance_goals(self, belief: Belief) -> list[Goal]:
+        """(not C) for each concept C in the negative belief's conditions, else (not B)."""
+        concept = self.processor.kb.concepts.get(belief.predicate)
+        if concept is None:
+            return [Goal(belief.predicate, belief.id, True)]
+        env = self.processor.inference.by_name[belief.predicate].head.match(belief.slots, {}) or {}
         out = []
-        for t in trees:
-            for i in t.executing():
-                if i not in out:
-                    out.append(i)
-        return out
+        for cond in concept.conditions:
+            if isinstance(cond, ast.Not) or cond.type not in self.processor.kb.concepts:
+                continue
+            out.append(Goal(cond.type, instantiate(cond.get("id"), env), True))
+        return out or [Goal(belief.predicate, belief.id, True)]

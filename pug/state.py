@@ -27,7 +27,8 @@ from pug.beliefs import (
     match_elements,
 )
 from pug.errors import PugError
-from pug.expr import Compiled, compile_expr
+from pug.expr import _FAULTS, Compiled, compile_expr
+from pug.joins import compile_process
 from pug.memory import KnowledgeBase
 from pug.syntax import ast
 
@@ -162,8 +163,19 @@ class CProcess:
             (p.get("id"), slot.attr, compile_expr(slot.value, inference.library))
             for p in process.changes for slot in p.slots if slot.attr != "id"
         )
+        self.fast = None if process.conditions else compile_process(process, inference.library, names)
 
     def increments(self, state: BeliefState, out: dict) -> None:
+        if self.fast is not None:
+            mine: dict = {}
+            try:
+                self.fast(state.percepts, state.beliefs, mine)
+            except _FAULTS:
+                mine = None
+            if mine is not None:
+                for key, delta in mine.items():
+                    out[key] = out.get(key, 0.0) + delta
+                return
         for env in match_elements(self.elements, state.percepts, {}):
             for env2, _v in match_conditions(self.conditions, state, env):
                 env3 = bind_all(self.binds, env2)
