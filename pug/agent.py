@@ -62,11 +62,13 @@ class Agent:
 
     # ------------------------------------------------------------ compiled layers
     def _compile(self) -> None:
+        simulated = self.motion.simulator.states_simulated if hasattr(self, "motion") else 0
         self.inference = Inference(self.kb)
         self.processor = StateProcessor(self.kb, self.inference)
         self.task = TaskPlanner(self.processor, on_failure=self._retrieval_failure,
                                 learner=self._learn if self.learner else None)
         self.motion = MotionPlanner(self.processor, self.task, self.threshold)
+        self.motion.simulator.states_simulated = simulated  # a count over the whole run
         self.version = self.kb.version
 
     def _retrieval_failure(self, goal: Goal, where: str) -> None:
@@ -85,6 +87,7 @@ class Agent:
     def run(self) -> RunResult:
         collisions = 0
         stuck = 0
+        last_truth = None
         used: dict[str, None] = {}
         previous: dict[Intention, str] = {}
         reason = "cycle limit"
@@ -116,7 +119,10 @@ class Agent:
             self._emit_cycle(state, controls, intentions)
             if self.reporter:
                 self.reporter.cycle(self.cycle, state, intentions, controls)
-            if not intentions or all(abs(v) < 1e-9 for v in controls.values()):
+            truth = self.world.truth()
+            idle = not intentions or all(abs(v) < 1e-9 for v in controls.values()) or truth == last_truth
+            last_truth = truth
+            if idle:
                 stuck += 1
                 if stuck >= STUCK_CYCLES:
                     reason = "stuck: no intention can make progress"

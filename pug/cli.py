@@ -69,6 +69,10 @@ def _execute(scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, qu
     if verbose:
         logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
     path = scenario if scenario is not None else str(bundled("scenarios/" + DEFAULT_SCENARIO))
+    if plot_path:
+        from pug.plot import check_plot_path
+
+        check_plot_path(plot_path)  # a bad --plot is reported before the run, not after
     reporter = Reporter(quiet=quiet, verbose=verbose)
     trace_stream = None
     if trace_path:

@@ -122,8 +122,11 @@ class JoinCompiler:
             return scope.names.get(value.name)
         return self.const(_constant(value))
 
-    def condition(self, cond: ast.Condition, ver: str) -> None:
+    def condition(self, cond: ast.Condition, ver: str) -> str:
+        """Emit the matching of one condition; returns the name holding the
+        conjunction so far (a fresh name per level: loops must not leak minima)."""
         negated = isinstance(cond, ast.Not)
+        out = self.fresh("c")
         pattern = cond.pattern if negated else cond
         if pattern.type not in self.concept_names:  # a percept pattern (as in Table 1 (d))
             if negated:
@@ -141,7 +144,8 @@ class JoinCompiler:
                 self.emit(f"if {found}: continue")
             else:
                 self.element(pattern)
-            return
+            self.emit(f"{out} = {ver}")
+            return out
         table = f"B.get({self.const(pattern.type)})"
         ident = self.id_code(pattern.get("id"), self.scope)
         source = f"_one({table}, {ident})" if ident is not None else f"_all({table})"
@@ -156,12 +160,13 @@ class JoinCompiler:
             self.tests(pattern, f"{b}.slots", inner)
             self.emit(f"if 1.0 - {b}.veracity < {nv}: {nv} = 1.0 - {b}.veracity")
             self.depth -= 1
-            self.emit(f"{ver} = {nv} if {nv} < {ver} else {ver}")
-            return
+            self.emit(f"{out} = {nv} if {nv} < {ver} else {ver}")
+            return out
         self.emit(f"for {b} in {source}:")
         self.depth += 1
         self.tests(pattern, f"{b}.slots", self.scope)
-        self.emit(f"{ver} = {b}.veracity if {b}.veracity < {ver} else {ver}")
+        self.emit(f"{out} = {b}.veracity if {b}.veracity < {ver} else {ver}")
+        return out
 
     def binds(self, binds: tuple[ast.Bind, ...]) -> None:
         for b in binds:
@@ -201,11 +206,13 @@ def compile_concept(concept: ast.Concept, library: FunctionLibrary, concept_name
     jc = JoinCompiler(library, concept_names)
     jc.emit("for _once in (0,):")
     jc.depth += 1
-    jc.emit("ver = 1.0")
     for p in concept.elements:
         jc.element(p)
+    jc.emit("ver = 1.0")
+    ver = "ver"
     for c in concept.conditions:
-        jc.condition(c, "ver")
+        ver = jc.condition(c, ver)
+    jc.emit(f"ver = {ver}")
     jc.binds(concept.binds)
     if concept.veracity is not None:
         jc.emit(f"own = _num({jc.expr(concept.veracity)})")
@@ -234,12 +241,14 @@ def compile_motive(motive: ast.Motive, library: FunctionLibrary, concept_names: 
     jc = JoinCompiler(library, concept_names)
     jc.emit("for _once in (0,):")
     jc.depth += 1
-    jc.emit("ver = 1.0")
     jc.tests(motive.head, "hb.slots", jc.scope)
     for p in motive.elements:
         jc.element(p)
+    jc.emit("ver = 1.0")
+    ver = "ver"
     for c in motive.conditions:
-        jc.condition(c, "ver")
+        ver = jc.condition(c, ver)
+    jc.emit(f"ver = {ver}")
     jc.binds(motive.binds)
     jc.emit(f"return _num({jc.expr(motive.function)}) * hb.veracity * ver")
     jc.depth = 1
@@ -252,7 +261,6 @@ def compile_process(process: ast.Process, library: FunctionLibrary, concept_name
     jc = JoinCompiler(library, concept_names)
     jc.emit("for _once in (0,):")
     jc.depth += 1
-    jc.emit("ver = 1.0")
     for p in process.elements:
         jc.element(p)
     jc.binds(process.binds)

@@ -54,6 +54,7 @@ class MotionPlanner:
         self.simulator = simulator or Simulator(processor)
         self.maintenance: list[GoalNode] = []  # subgoals introduced on the last search
         self.committed: list[Intention] = []
+        self._last_dropped: list[Intention] = []
 
     def value(self, trajectory: Trajectory, goals: list[Goal]) -> float:
         final = trajectory.states[-1] if trajectory.states else None
@@ -69,44 +70,55 @@ class MotionPlanner:
                     base.append(i)
         if not self.processor.kb.motives:
             return base
-        trajectory = self.simulator.rollout(state, base, goals, self.threshold)
-        if not trajectory.negatives:
-            self.committed = base
-            return base
+        # an avoidance under way continues while it is predicted safe: switching back to
+        # the bare task plan as soon as the danger leaves the horizon makes the robot
+        # dither at its edge
         kept = self._still_valid(self.committed, base, state)
-        if kept and kept != base:
+        if kept:
             t = self.simulator.rollout(state, kept, goals, self.threshold)
             if not t.negatives:
                 self.committed = kept
                 return kept
+        trajectory = self.simulator.rollout(state, base, goals, self.threshold)
+        if not trajectory.negatives:
+            self.committed = base
+            return base
         self.committed = self.search(trees, state, base, trajectory, goals)
         return self.committed
 
     def _still_valid(self, committed: list[Intention], base: list[Intention], state: BeliefState) -> list[Intention]:
-        """The last motion plan, with the task plan's current intentions in front."""
+        """The last motion plan's extra intentions, while their targets are unmet, added to
+        the task plan's current intentions (minus those the last plan had dropped)."""
         skills = self.processor.skills
         extra = [i for i in committed if i not in base and i.skill in skills
                  and i.target.veracity(state) < FULL]
-        return base + extra if extra else []
+        if not extra:
+            return []
+        dropped = set(self._last_dropped)
+        return [i for i in base if i not in dropped] + extra
 
     def search(self, trees, state, base, trajectory, goals) -> list[Intention]:
         roots = {opt.intention for tree in trees for opt in tree.options if opt.executing}
         self.maintenance = []
         current, best = base, self.value(trajectory, goals)
         options = self._maintenance_options(trajectory.first_negatives(), state)
+        tried: set[tuple] = {tuple(base)}
         for _ in range(MAX_STEPS):
             support = supporters(list(trees) + self.maintenance)
             candidates: list[list[Intention]] = []
             for group in options:
-                extra = [i for i in group if i not in current]
-                if extra:
-                    candidates.append(current + extra)
+                for cand in self._with_group(current, group, roots, support):
+                    if tuple(cand) not in tried:
+                        candidates.append(cand)
             for i in current:
                 if i not in roots:
                     gone = {i} | support.get(i, set())
-                    candidates.append([j for j in current if j not in gone])
+                    cand = [j for j in current if j not in gone]
+                    if tuple(cand) not in tried:
+                        candidates.append(cand)
             scored = []
             for cand in candidates:
+                tried.add(tuple(cand))
                 t = self.simulator.rollout(state, cand, goals, self.threshold)
                 scored.append((self.value(t, goals), cand))
                 for b in t.first_negatives():  # new dangers met on the way
@@ -119,7 +131,34 @@ class MotionPlanner:
             if value <= best + 1e-9:
                 break
             current, best = cand, value
+        self._last_dropped = [i for i in base if i not in current]
         return current
+
+    def _with_group(self, current, group, roots, support) -> list[list[Intention]]:
+        """Ways to take up one maintenance subgoal's intentions: all of them or only the
+        skill serving the subgoal itself, each either added to the current set or
+        replacing the supporting intentions that drive the same control attribute the
+        other way (two turns that cancel would leave the robot stalled)."""
+        head = group[0]
+        head_controls = self._signs(head)
+        conflicting: set[Intention] = set()
+        for i in current:
+            if i in roots:
+                continue
+            signs = self._signs(i)
+            if any(attr in head_controls and head_controls[attr] * sign < 0 for attr, sign in signs.items()):
+                conflicting |= {i} | support.get(i, set())
+        out = []
+        for chosen in (group, [head]):
+            for base in (current, [i for i in current if i not in conflicting]):
+                cand = base + [i for i in chosen if i not in base]
+                if cand != current and cand not in out:
+                    out.append(cand)
+        return out
+
+    def _signs(self, intention: Intention) -> dict[str, float]:
+        cskill = self.processor.skills[intention.skill]
+        return {c.attr: c.sign for c in cskill.controls if c.sign}
 
     def _maintenance_options(self, negatives: list[Belief], state: BeliefState) -> list[list[Intention]]:
         """For each predicted negative belief, the intentions serving its maintenance subgoals."""

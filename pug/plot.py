@@ -28,12 +28,27 @@ OTHER_COLOUR = "#777777"
 ROBOT_COLOUR = "#1f4e9c"
 
 
-def plot_run(session, path, trace_path=None) -> None:
-    """Draw the run of `session` to `path` (.png, .svg or .pdf)."""
+def check_plot_path(path) -> str:
+    """The format for `path`, or a user error, so a bad --plot fails before the run."""
     path = Path(path)
     fmt = path.suffix.lower().lstrip(".")
     if fmt not in FORMATS:
         raise PugError(None, f"cannot plot to {path}: the name must end in .png or .svg")
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir() or not parent.is_dir():
+        raise PugError(
+            None,
+            f"cannot write plot {path}: no such directory"
+            if not parent.is_dir()
+            else f"cannot write plot {path}: it is a directory",
+        )
+    return fmt
+
+
+def plot_run(session, path, trace_path=None) -> None:
+    """Draw the run of `session` to `path` (.png, .svg or .pdf)."""
+    fmt = check_plot_path(path)
+    path = Path(path)
     history = run_history(session, trace_path)
     title = _title(session, len(history) - 1)
     fig = plot_history(history, title=title, world=getattr(session.scenario, "world", None))
@@ -79,8 +94,9 @@ def read_trace(trace_path) -> list[dict]:
 
 def plot_history(history: list[dict], *, title: str = "", world: str | None = None):
     """A matplotlib Figure of the run (spatial if entities have x and y)."""
-    spatial = world == "rover2d" or (world is None and history and
-                                     any("x" in a and "y" in a for a in history[0].values()))
+    spatial = world == "rover2d" or (
+        world is None and history and any("x" in a and "y" in a for a in history[0].values())
+    )
     return _spatial(history, title) if spatial else _series(history, title)
 
 
@@ -112,10 +128,17 @@ def _spatial(history: list[dict], title: str):
         kind = attrs.get("type")
         colour = {"target": TARGET_COLOUR, "obstacle": OBSTACLE_COLOUR}.get(kind, OTHER_COLOUR)
         r = float(attrs.get("radius", 0.4))
-        ax.add_patch(Circle((attrs["x"], attrs["y"]), r, facecolor=colour, edgecolor="black",
-                            linewidth=0.8, zorder=2))
-        ax.annotate(str(ident), (attrs["x"], attrs["y"] + r), xytext=(0, 3), textcoords="offset points",
-                    ha="center", va="bottom", fontsize=9, zorder=4)
+        ax.add_patch(Circle((attrs["x"], attrs["y"]), r, facecolor=colour, edgecolor="black", linewidth=0.8, zorder=2))
+        ax.annotate(
+            str(ident),
+            (attrs["x"], attrs["y"] + r),
+            xytext=(0, 3),
+            textcoords="offset points",
+            ha="center",
+            va="bottom",
+            fontsize=9,
+            zorder=4,
+        )
     for ident in robots:
         points = [(h[ident]["x"], h[ident]["y"], h[ident].get("heading", 0.0)) for h in history if ident in h]
         r = float(first[ident].get("radius", 0.15))
@@ -123,11 +146,25 @@ def _spatial(history: list[dict], title: str):
             ax.add_patch(Circle((x, y), r, fill=False, edgecolor=ROBOT_COLOUR, linewidth=0.8, zorder=3))
         for x, y, heading in (points[0], points[-1]):
             h = math.radians(heading)
-            ax.plot([x, x + 1.6 * r * math.cos(h)], [y, y + 1.6 * r * math.sin(h)], color=ROBOT_COLOUR,
-                    linewidth=1.2, zorder=3)
+            ax.plot(
+                [x, x + 1.6 * r * math.cos(h)],
+                [y, y + 1.6 * r * math.sin(h)],
+                color=ROBOT_COLOUR,
+                linewidth=1.2,
+                zorder=3,
+            )
         x0, y0, _ = points[0]
-        ax.annotate(str(ident), (x0, y0 - r), xytext=(0, -3), textcoords="offset points", ha="center",
-                    va="top", fontsize=9, color=ROBOT_COLOUR, zorder=4)
+        ax.annotate(
+            str(ident),
+            (x0, y0 - r),
+            xytext=(0, -3),
+            textcoords="offset points",
+            ha="center",
+            va="top",
+            fontsize=9,
+            color=ROBOT_COLOUR,
+            zorder=4,
+        )
     return fig
 
 

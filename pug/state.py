@@ -115,14 +115,15 @@ class CSkill:
         self.controls = tuple(CControl(p, kb, inference.library) for p in skill.control)
         self.target = skill.target
         self.control_attrs = frozenset(c.attr for c in self.controls)
+        pattern = skill.target.pattern if isinstance(skill.target, ast.Not) else skill.target
+        # matches a goal's ^id against the target's, binding the head's variables
+        self.target_id = CPattern(ast.Pattern(pattern.type, tuple(s for s in pattern.slots if s.attr == "id")))
 
     def instances(self, state: BeliefState, goal: Goal | None = None) -> list[Intention]:
         """Intentions of this skill, restricted to those whose target is `goal`."""
-        env0: dict = {}
+        env0: dict | None = {}
         if goal is not None:
-            pattern = self.target.pattern if isinstance(self.target, ast.Not) else self.target
-            env0 = CPattern(ast.Pattern(pattern.type, tuple(s for s in pattern.slots if s.attr == "id"))) \
-                .match({"id": goal.id}, {}) or None
+            env0 = self.target_id.match({"id": goal.id}, {})
             if env0 is None:
                 return []
         out = []

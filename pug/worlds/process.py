@@ -85,6 +85,5 @@ class ProcessWorld:
         return out
 
     def out_of_fuel(self) -> bool:
-        fuels = [e["fuel"] for rows in self.entities.values() for e in rows
-                 if isinstance(e.get("fuel"), (int, float))]
+        fuels = [e["fuel"] for rows in self.entities.values() for e in rows if isinstance(e.get("fuel"), (int, float))]
         return bool(fuels) and all(f <= 0.0 for f in fuels)

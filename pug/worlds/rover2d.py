@@ -40,6 +40,7 @@ MAX_TURN = 5.0
 ROBOT_RADIUS = 0.15
 OBJECT_RADIUS = 0.4
 FUEL = 50.0
+FUEL_EPSILON = 1e-9
 GEOMETRY = ("x", "y", "heading")  # ground truth the robot does not perceive of itself
 _ROBOT_FLOATS = ("fuel", "move-rate", "turn-rate", "radius")
 
@@ -109,7 +110,8 @@ class Rover2D:
                     if o.get("type") == "obstacle":
                         touching.add((r["id"], o["id"]))
             if not blocked:
-                r["fuel"] = max(0.0, r["fuel"] - math.hypot(x - r["x"], y - r["y"]))
+                left = r["fuel"] - math.hypot(x - r["x"], y - r["y"])
+                r["fuel"] = left if left > FUEL_EPSILON else 0.0  # no crawling on rounding dust
                 r["x"], r["y"] = x, y
             r["heading"] = wrap180(r["heading"] - r["turn-rate"])
         for pair in sorted(touching - self.contacts, key=str):
