@@ -109,8 +109,10 @@ class Agent:
                 self._emit_cycle(state, {}, [])
                 break
             self._failing_before, self._failing_now = self._failing_now | self._failing_before, set()
-            intentions, trees, state = self._plan(percepts, state)
+            planned, trees, state = self._plan(percepts, state)
             self._failing_before = self._failing_now
+            # §3.3, first principle: an intention whose affordance is 0 does not execute
+            intentions = [i for i in planned if self.processor.skills[i.skill].affordance(i, state) > 0.0]
             controls = self.processor.controls(intentions, state)
             self._intention_events(previous, intentions, trees, state)
             previous = {i: i.text() for i in intentions}

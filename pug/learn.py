@@ -180,6 +180,14 @@ class Learner:
         candidates = [c for c in controls.values() if c.attr not in exclude]
         if not controls:
             raise LearningFailure(f"{goal.text()}: the processes that change it have no control attribute")
+        if not candidates:
+            changed = {var for inst in instances for var in inst.increments}
+            unchanged = sorted({f"^{attr} of {elements[i].type}" for var, (i, attr) in read.items()
+                                if var not in changed})
+            taken = ", ".join(sorted(c.attr for c in controls.values()))
+            why = f"no process changes {', '.join(unchanged)}; " if unchanged else ""
+            raise LearningFailure(f"{goal.text()}: {why}the processes that change the rest are driven by "
+                                  f"{taken}, already set by the skill this goal serves")
 
         library = FunctionLibrary(self.kb.functions)
         env = self._current_env(elements, head_ids, goal, state)

@@ -55,6 +55,7 @@ class MotionPlanner:
         self.maintenance: list[GoalNode] = []  # subgoals introduced on the last search
         self.committed: list[Intention] = []
         self._last_dropped: list[Intention] = []
+        self._maintaining: dict[Intention, Goal] = {}  # chosen maintenance intention -> its subgoal
 
     def value(self, trajectory: Trajectory, goals: list[Goal]) -> float:
         final = trajectory.states[-1] if trajectory.states else None
@@ -87,11 +88,11 @@ class MotionPlanner:
         return self.committed
 
     def _still_valid(self, committed: list[Intention], base: list[Intention], state: BeliefState) -> list[Intention]:
-        """The last motion plan's extra intentions, while their targets are unmet, added to
+        """The last plan's maintenance intentions, while their subgoals are unmet, added to
         the task plan's current intentions (minus those the last plan had dropped)."""
         skills = self.processor.skills
-        extra = [i for i in committed if i not in base and i.skill in skills
-                 and i.target.veracity(state) < FULL]
+        extra = [i for i in committed if i not in base and i in self._maintaining and i.skill in skills
+                 and self._maintaining[i].veracity(state) < FULL]
         if not extra:
             return []
         dropped = set(self._last_dropped)
@@ -132,6 +133,11 @@ class MotionPlanner:
                 break
             current, best = cand, value
         self._last_dropped = [i for i in base if i not in current]
+        self._maintaining = {}
+        for node in self.maintenance:
+            for i in node.executing():
+                if i in current:
+                    self._maintaining.setdefault(i, node.goal)
         return current
 
     def _with_group(self, current, group, roots, support) -> list[list[Intention]]:

@@ -1,0 +1,346 @@
+"""Learning (issue 5): analytical acquisition of skills and affordance concepts, §4-§5."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from layouts import min_clearance, write_layout
+from pug import algebra
+from pug.cli import main
+from pug.expr import compile_expr
+from pug.session import bundled, make_session
+from pug.simulate import Simulator
+from pug.syntax import ast
+
+SCENARIOS = bundled("scenarios")
+ROVER = bundled("kb/rover.pug")
+
+
+def run(path, kbs=(), learn=True, tmp_path=None):
+    trace = Path(tmp_path) / "trace.jsonl"
+    with open(trace, "w") as fh:
+        session = make_session(path, kbs, learn=learn, trace_stream=fh)
+        result = session.agent.run()
+    records = [json.loads(line) for line in trace.read_text().splitlines()]
+    return session, result, records
+
+
+def learned(records, kind=None):
+    return [r for r in records if r["type"] == "learned" and (kind is None or r["kind"] == kind)]
+
+
+def skill(session, name) -> ast.Skill:
+    return session.kb.skills[name]
+
+
+def control_of(s: ast.Skill) -> tuple[str, str]:
+    [pattern] = s.control
+    [slot] = [x for x in pattern.slots if x.attr != "id"]
+    return slot.attr, slot.value.name
+
+
+def cycles(records):
+    return [r for r in records if r["type"] == "cycle"]
+
+
+# ---------------------------------------------------------------- the paper's three demonstrations
+
+
+def test_approach_as_in_section_5_2(tmp_path):
+    """§5.2: no skill for robot-at, so learning builds one skill (move-rate, sign +) and
+    one affordance concept; the affordance is 1.0 at once and the robot goes straight."""
+    session, result, records = run(SCENARIOS / "approach.pug", tmp_path=tmp_path)
+    assert result.achieved
+    assert [r["kind"] for r in learned(records)] == ["concept", "skill"]
+    [s] = [session.kb.skills[n] for n in result.learned_skills]
+    assert control_of(s) == ("move-rate", "+")
+    assert s.target == ast.Pattern("robot-at", (ast.Slot("id", ast.Tuple((ast.Var("r"), ast.Var("o")))),))
+    assert s.conditions[0].type == result.learned_concepts[0]
+    first = records[[r["type"] for r in records].index("intention-started")]
+    assert first["cycle"] == 0 and "affordance 1.000" in first["reason"]
+    ys = {round(c["entities"]["R1"]["y"], 9) for c in cycles(records)}
+    assert ys == {5.0}  # straight to the target (Figure 1 (a))
+    assert records[0] == {"type": "retrieval-failure", "cycle": 0, "goal": "(robot-at ^id (R1 O1))",
+                          "where": "task-planning"}
+
+
+def test_turn_and_approach_as_in_section_5_3(tmp_path):
+    """§5.3: move-to's affordance is 0 at 90 degrees, so a second skill is learned for the
+    affordance itself (turn-rate, sign +: the object is to the right), with its own
+    affordance concept; turning runs alone first, then both run in parallel."""
+    session, result, records = run(SCENARIOS / "turn-and-approach.pug", tmp_path=tmp_path)
+    assert result.achieved
+    assert len(result.learned_skills) == 2 and len(result.learned_concepts) == 2
+    move, turn = (skill(session, n) for n in result.learned_skills)
+    assert control_of(move) == ("move-rate", "+")
+    assert control_of(turn) == ("turn-rate", "+")
+    assert turn.target.type == move.conditions[0].type  # recursion through the affordance
+    per_cycle = [c["controls"].get("R1", {}) for c in cycles(records)]
+    assert per_cycle[0].get("turn-rate", 0) > 0 and per_cycle[0].get("move-rate", 0) == 0
+    assert any(c.get("turn-rate", 0) != 0 and c.get("move-rate", 0) != 0 for c in per_cycle)
+    for c in per_cycle:
+        assert abs(c.get("move-rate", 0)) <= 0.1 and abs(c.get("turn-rate", 0)) <= 5.0
+    final = cycles(records)[-1]["entities"]
+    r, o = final["R1"], final["O1"]
+    assert math.hypot(r["x"] - o["x"], r["y"] - o["y"]) <= 0.65
+
+
+def test_avoid_obstacles_as_in_section_5_4(tmp_path):
+    """§5.4: after move-to, motion planning predicts a collision with O1 and learns a skill
+    whose target is (not (in-collision-cone ...)) with turn-rate and sign +, then a
+    supporting move skill recursively for that skill's affordance; the robot reaches O4
+    without touching any obstacle."""
+    session, result, records = run(SCENARIOS / "avoid-obstacles.pug", tmp_path=tmp_path)
+    assert result.achieved and result.collisions == 0
+    skills = [skill(session, n) for n in result.learned_skills]
+    negated = [s for s in skills if isinstance(s.target, ast.Not)]
+    assert negated and all(s.target.pattern.type == "in-collision-cone" for s in negated)
+    first_avoid = negated[0]
+    assert control_of(first_avoid) == ("turn-rate", "+")
+    events = {r["name"]: r for r in learned(records, "skill")}
+    assert events[first_avoid.name]["goal"] == "(not (in-collision-cone ^id (R1 O1)))"
+    assert events[first_avoid.name]["where"] == "motion-planning"
+    supporting = [s for s in skills if not isinstance(s.target, ast.Not)
+                  and s.target.type == first_avoid.conditions[0].type]
+    assert supporting and control_of(supporting[0])[0] == "move-rate"
+    trace = tmp_path / "trace.jsonl"
+    assert min_clearance(trace) > 0.0
+
+
+# ---------------------------------------------------------------- written out, reloaded
+
+
+def test_learned_file_checks_and_reruns_the_same_trajectory_without_learning(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    runner = CliRunner()
+    scenario = str(SCENARIOS / "turn-and-approach.pug")
+    r = runner.invoke(main, ["learn", scenario, "-o", "L.pug", "--trace", "a.jsonl", "-q"])
+    assert r.exit_code == 0, r.output
+    text = Path("L.pug").read_text()
+    assert text.count("(skill ") == 2 and text.count("(concept ") == 2
+    assert "; learned by pug: scenario turn-and-approach, cycle 0" in text
+    assert runner.invoke(main, ["check", "L.pug"]).exit_code == 0
+    r = runner.invoke(main, ["run", scenario, "--kb", "L.pug", "--no-learn", "--trace", "b.jsonl", "-q"])
+    assert r.exit_code == 0, r.output
+
+    def path(name):
+        recs = [json.loads(line) for line in Path(name).read_text().splitlines()]
+        return recs, [(c["entities"]["R1"]["x"], c["entities"]["R1"]["y"]) for c in cycles(recs)]
+
+    a_recs, a = path("a.jsonl")
+    b_recs, b = path("b.jsonl")
+    assert a == b
+    assert not learned(b_recs) and not [x for x in b_recs if x["type"] == "retrieval-failure"]
+
+
+def test_learn_refuses_to_overwrite_a_hand_written_file(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    Path("mine.pug").write_text("; my own knowledge\n")
+    r = CliRunner().invoke(main, ["learn", str(SCENARIOS / "approach.pug"), "-o", "mine.pug", "-q"])
+    assert r.exit_code == 2
+    assert "mine.pug:1:1: error: refusing to overwrite" in r.output
+    assert Path("mine.pug").read_text() == "; my own knowledge\n"
+
+
+def test_learn_prints_to_stdout_by_default(tmp_path):
+    r = CliRunner().invoke(main, ["learn", str(SCENARIOS / "approach.pug"), "-q"])
+    assert r.exit_code == 0
+    assert "(skill (move-plus-to-robot-at ?r ?o)" in r.output
+
+
+# ---------------------------------------------------------------- incremental, piecemeal
+
+
+def _mirrored(tmp_path) -> Path:
+    """turn-and-approach with the target to the robot's left instead of its right."""
+    path = tmp_path / "left.pug"
+    path.write_text(
+        f'(include "{ROVER}")\n(scenario left :world rover2d\n'
+        "  :entities ((robot ^id R1 ^x 2.0 ^y 5.0 ^heading -90.0 ^radius 0.15 ^fuel 50.0)\n"
+        "             (object ^id O1 ^type target ^x 5.0 ^y 5.0 ^radius 0.4))\n"
+        "  :goals ((robot-at ^id (R1 O1))))\n"
+    )
+    return path
+
+
+def test_a_target_on_the_left_adds_only_a_left_turn(tmp_path, monkeypatch):
+    """§4.1 and §4.4: with what was learned for a target on the right loaded, a target on
+    the left adds one skill (turn-rate, sign -) and its affordance, reusing move-to."""
+    monkeypatch.chdir(tmp_path)
+    runner = CliRunner()
+    assert runner.invoke(main, ["learn", str(SCENARIOS / "turn-and-approach.pug"), "-o", "R.pug", "-q"]).exit_code == 0
+    r = runner.invoke(main, ["learn", str(_mirrored(tmp_path)), "--kb", "R.pug", "-o", "L.pug", "-q",
+                             "--trace", "t.jsonl"])
+    assert r.exit_code == 0, r.output
+    recs = [json.loads(line) for line in Path("t.jsonl").read_text().splitlines()]
+    new = learned(recs)
+    assert [x["kind"] for x in new] == ["concept", "skill"]
+    assert new[1]["name"] == "turn-minus-to-affords-move-plus-to-robot-at"
+    used = {i for c in cycles(recs) for i in c["intentions"]}
+    assert "(move-plus-to-robot-at R1 O1)" in used
+
+
+def test_the_same_situation_learns_nothing_twice(tmp_path):
+    session, result, _ = run(SCENARIOS / "approach.pug", tmp_path=tmp_path)
+    state = session.agent.inference.infer(session.agent.world.perceive())
+    goal = session.agent.goals[0]
+    assert session.learner.acquire(goal, state, frozenset()) == []
+
+
+# ---------------------------------------------------------------- knowledge drives behaviour
+
+
+def test_reversing_the_turn_process_reverses_the_learned_sign(tmp_path):
+    """Nothing about turning is built in: if the knowledge says a positive turn moves
+    objects to the right, the learner turns the other way for the same situation."""
+    kb = tmp_path / "rover-mirror.pug"
+    kb.write_text(ROVER.read_text().replace("(* -1.0 ?t)", "(* 1.0 ?t)"))
+    scenario = tmp_path / "s.pug"
+    scenario.write_text((SCENARIOS / "turn-and-approach.pug").read_text().replace("../kb/rover.pug", kb.name))
+    session = make_session(scenario, learn=True, max_cycles=3)
+    session.agent.run()
+    turn = [s for s in session.kb.skills.values() if "turn" in s.name]
+    assert [control_of(s) for s in turn] == [("turn-rate", "-")]
+
+
+# ---------------------------------------------------------------- fails clearly, bounded
+
+
+def test_no_process_for_the_goal_fails_clearly(tmp_path):
+    """A goal on an attribute no process changes: say so, record it, exit 1."""
+    kb = tmp_path / "k.pug"
+    kb.write_text(
+        "(control robot ^move-rate :max 0.1)\n"
+        "(concept (glowing ^id ?o) :elements ((object ^id ?o ^brightness ?b)) :veracity ?b)\n"
+        "(process (drive ?r) :elements ((robot ^id ?r ^move-rate ?m ^x ?x)) :changes ((robot ^id ?r ^x ?m)))\n"
+        "(scenario glow :world process :entities ((robot ^id R1 ^x 0.0) (object ^id O1 ^brightness 0.0))\n"
+        "  :goals ((glowing ^id O1)))\n"
+    )
+    r = CliRunner().invoke(main, ["run", str(kb), "--trace", str(tmp_path / "t.jsonl")])
+    assert r.exit_code == 1
+    assert "no process changes ^brightness of object" in r.output
+    recs = [json.loads(line) for line in (tmp_path / "t.jsonl").read_text().splitlines()]
+    [failure] = [x for x in recs if x["type"] == "learning-failure"]
+    assert failure["goal"] == "(glowing ^id O1)" and "no process changes" in failure["message"]
+    assert recs[-1]["type"] == "summary" and recs[-1]["cycles"] < 50
+
+
+def test_recursion_is_bounded_when_the_affordance_cannot_be_raised(tmp_path):
+    """The door without a handle: push is learned, its affordance is 0 and nothing changes
+    the latch; learning stops with a message instead of looping."""
+    kb = tmp_path / "door.pug"
+    text = bundled("kb/door.pug").read_text()
+    kb.write_text(text[: text.index(";; Twisting")] + text[text.index("(motive"):])
+    scenario = tmp_path / "s.pug"
+    scenario.write_text((SCENARIOS / "door.pug").read_text().replace("../kb/door.pug", kb.name))
+    r = CliRunner().invoke(main, ["run", str(scenario)])
+    assert r.exit_code == 1
+    assert "no process changes ^latch of door" in r.output
+
+
+# ---------------------------------------------------------------- other domains, only .pug
+
+
+@pytest.mark.parametrize(
+    ("scenario", "skills", "expect"),
+    [
+        ("door.pug", 2, "twist-plus-to-affords-push-plus-to-door-open"),  # recursion through an affordance
+        ("room.pug", 1, "power-plus-to-room-warm"),  # two processes summed (§4.5)
+        ("cart.pug", 1, None),
+    ],
+)
+def test_other_domains_learn_from_scratch(scenario, skills, expect, tmp_path):
+    session, result, records = run(SCENARIOS / scenario, tmp_path=tmp_path)
+    assert result.achieved, result.reason
+    assert len(result.learned_skills) == skills
+    if expect:
+        assert expect in result.learned_skills
+
+
+def test_room_affordance_sums_heating_and_cooling(tmp_path):
+    session, result, _ = run(SCENARIOS / "room.pug", tmp_path=tmp_path)
+    [concept] = [session.kb.concepts[n] for n in result.learned_concepts]
+    nxt = next(b.expr for b in concept.binds if b.var == "next")
+    ops = algebra_ops(nxt)
+    assert ops >= {"*", "+"} and "?o" in _text(nxt)  # the cooling term reads the outside temperature
+
+
+def algebra_ops(e):
+    from pug.expr import calls
+
+    return calls(e)
+
+
+def _text(e):
+    from pug.syntax.printer import _expr, _flat
+
+    return _flat(_expr(e))
+
+
+# ---------------------------------------------------------------- affordance soundness
+
+
+@pytest.fixture(scope="module")
+def learned_rover(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("rover")
+    session, result, _ = run(SCENARIOS / "turn-and-approach.pug", tmp_path=tmp)
+    return session
+
+
+def _graded(session, predicate: str, state, ident) -> float:
+    """The target's graded core (its veracity before clipping) in a state."""
+    concept = session.kb.concepts[predicate]
+    core = algebra.graded_core(algebra.inline_binds(concept.veracity, concept.binds))
+    fn = compile_expr(core, session.agent.inference.library)
+    from pug.beliefs import CPattern, match_elements
+
+    head_ids = algebra.id_vars(concept.head.get("id"))
+    env0 = dict(zip(head_ids, ident if isinstance(ident, tuple) else (ident,), strict=True))
+    env = next(match_elements(tuple(CPattern(p) for p in concept.elements), state.percepts, env0))
+    return fn(env)
+
+
+@settings(max_examples=150, deadline=None)
+@given(distance=st.floats(0.7, 9.0), angle=st.floats(-179.0, 179.0))
+def test_learned_affordances_are_sound(learned_rover, distance, angle):
+    """affordance > 0 => one simulated step of the skill alone raises its target's graded
+    veracity; affordance = 0 => it does not (§3.2)."""
+    session = learned_rover
+    agent = session.agent
+    percepts = {
+        "robot": [{"id": "R1", "radius": 0.15, "fuel": 50.0, "move-rate": 0.0, "turn-rate": 0.0}],
+        "object": [{"id": "O1", "type": "target", "radius": 0.4, "distance": distance, "angle": angle}],
+    }
+    state = agent.inference.infer(percepts)
+    sim = Simulator(agent.processor)
+    for name in session.learner.keys.values():
+        cskill = agent.processor.skills[name]
+        for intention in cskill.instances(state):
+            target = intention.target
+            before = target.veracity(state)
+            if before >= 1.0:
+                continue
+            a = cskill.affordance(intention, state)
+            after_state = sim.step(state, [intention])
+            gain = _graded(session, target.predicate, after_state, target.id) - \
+                _graded(session, target.predicate, state, target.id)
+            if a > 0.0:
+                assert gain > 0.0, (name, distance, angle, a, gain)
+            else:
+                assert gain <= 1e-12, (name, distance, angle, a, gain)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(20))
+def test_random_layouts_learning_from_scratch(seed, tmp_path):
+    path = write_layout(seed, tmp_path)
+    session, result, records = run(path, tmp_path=tmp_path)
+    assert result.achieved and result.collisions == 0, result.reason
+    assert min_clearance(tmp_path / "trace.jsonl") > 0.0
