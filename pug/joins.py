@@ -212,14 +212,13 @@ def compile_concept(concept: ast.Concept, library: FunctionLibrary, concept_name
     ver = "ver"
     for c in concept.conditions:
         ver = jc.condition(c, ver)
-    jc.emit(f"ver = {ver}")
     jc.binds(concept.binds)
     if concept.veracity is not None:
         jc.emit(f"own = _num({jc.expr(concept.veracity)})")
         jc.emit("own = 0.0 if own < 0.0 else (1.0 if own > 1.0 else own)")
-        jc.emit("v = own if own < ver else ver")
+        jc.emit(f"v = own if own < {ver} else {ver}")
     else:
-        jc.emit("v = ver")
+        jc.emit(f"v = {ver}")
     slots = []
     for slot in concept.head.slots:
         if isinstance(slot.value, ast.Tuple):
@@ -248,9 +247,8 @@ def compile_motive(motive: ast.Motive, library: FunctionLibrary, concept_names: 
     ver = "ver"
     for c in motive.conditions:
         ver = jc.condition(c, ver)
-    jc.emit(f"ver = {ver}")
     jc.binds(motive.binds)
-    jc.emit(f"return _num({jc.expr(motive.function)}) * hb.veracity * ver")
+    jc.emit(f"return _num({jc.expr(motive.function)}) * hb.veracity * {ver}")
     jc.depth = 1
     jc.emit("return None")
     return jc.build("_utility", "P, B, hb", _RUNTIME)
