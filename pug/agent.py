@@ -43,9 +43,17 @@ class RunResult:
 
 
 class Agent:
-    def __init__(self, kb: KnowledgeBase, scenario: ast.Scenario, world, *, learner=None,
-                 trace: Trace | None = None, max_cycles: int | None = None,
-                 reporter=None) -> None:
+    def __init__(
+        self,
+        kb: KnowledgeBase,
+        scenario: ast.Scenario,
+        world,
+        *,
+        learner=None,
+        trace: Trace | None = None,
+        max_cycles: int | None = None,
+        reporter=None,
+    ) -> None:
         self.kb = kb
         self.scenario = scenario
         self.world = world
@@ -65,17 +73,22 @@ class Agent:
         simulated = self.motion.simulator.states_simulated if hasattr(self, "motion") else 0
         self.inference = Inference(self.kb)
         self.processor = StateProcessor(self.kb, self.inference)
-        self.task = TaskPlanner(self.processor, on_failure=self._retrieval_failure,
-                                learner=self._learn if self.learner else None)
+        self.task = TaskPlanner(
+            self.processor,
+            on_failure=self._retrieval_failure,
+            learner=self._learn if self.learner else None,
+            threshold=self.threshold,
+        )
         self.motion = MotionPlanner(self.processor, self.task, self.threshold)
         self.motion.simulator.states_simulated = simulated  # a count over the whole run
         self.version = self.kb.version
 
     def _retrieval_failure(self, goal: Goal, where: str) -> None:
         key = (goal, where)
-        self._failing_now.add(key)
-        if key in self._failing_before:
+        if key in self._failing_before or key in self._failing_now:
+            self._failing_now.add(key)
             return  # already reported while it keeps failing
+        self._failing_now.add(key)
         self.trace.emit("retrieval-failure", cycle=self.cycle, goal=goal.text(), where=where)
         if self.reporter:
             self.reporter.retrieval_failure(self.cycle, goal, where)
@@ -93,7 +106,8 @@ class Agent:
         reason = "cycle limit"
         achieved = False
         state = None
-        for self.cycle in range(self.max_cycles + 1):
+        for cycle in range(self.max_cycles + 1):
+            self.cycle = cycle
             percepts = self.world.perceive()
             state = self.inference.infer(percepts)
             if self._achieved(state):
@@ -148,9 +162,15 @@ class Agent:
             goals=[(g.text(), g.veracity(state)) for g in self.goals] if state else [],
             failures=list(self.learner.failures) if self.learner else [],
         )
-        self.trace.emit("summary", achieved=achieved, cycles=result.cycles, collisions=collisions,
-                        reason=reason, fuel=result.fuel,
-                        learned={"skills": result.learned_skills, "concepts": result.learned_concepts})
+        self.trace.emit(
+            "summary",
+            achieved=achieved,
+            cycles=result.cycles,
+            collisions=collisions,
+            reason=reason,
+            fuel=result.fuel,
+            learned={"skills": result.learned_skills, "concepts": result.learned_concepts},
+        )
         return result
 
     def _achieved(self, state: BeliefState) -> bool:
@@ -182,12 +202,15 @@ class Agent:
             entities={str(k): v for k, v in self.world.truth().items()},
             controls=ctl,
             intentions=[i.text() for i in intentions],
-            beliefs=[{"belief": b.text(), "veracity": b.veracity, **({"utility": b.utility} if b.utility else {})}
-                     for b in state.all()],
+            beliefs=[
+                {"belief": b.text(), "veracity": b.veracity, **({"utility": b.utility} if b.utility else {})}
+                for b in state.all()
+            ],
         )
 
-    def _intention_events(self, previous: dict, intentions: list[Intention], trees: list[GoalNode],
-                          state: BeliefState) -> None:
+    def _intention_events(
+        self, previous: dict, intentions: list[Intention], trees: list[GoalNode], state: BeliefState
+    ) -> None:
         now = set(intentions)
         for i in intentions:
             if i not in previous:

@@ -26,8 +26,9 @@ def substitute(e: ast.Expr, mapping: Mapping[str, ast.Expr]) -> ast.Expr:
         case ast.Call(op=op, args=args):
             return ast.Call(op, tuple(substitute(a, mapping) for a in args))
         case ast.Cond(clauses=cs):
-            return ast.Cond(tuple(ast.CondClause(substitute(c.test, mapping), substitute(c.value, mapping))
-                                  for c in cs))
+            return ast.Cond(
+                tuple(ast.CondClause(substitute(c.test, mapping), substitute(c.value, mapping)) for c in cs)
+            )
     return e
 
 
@@ -113,6 +114,15 @@ def fold(e: ast.Expr) -> ast.Expr:
                 if len(kept) == 1:
                     return kept[0]
                 return ast.Call(op, kept) if kept else ast.Num(0.0)
+            if (
+                op == "-"
+                and len(args) == 2
+                and isinstance(args[1], ast.Call)
+                and args[1].op == "-"
+                and len(args[1].args) == 2
+                and args[1].args[0] == args[0]
+            ):
+                return args[1].args[1]  # (- c (- c x)) = x, as negated targets produce
             if op == "*" and any(isinstance(a, ast.Num) and a.value == 0 for a in args):
                 return ast.Num(0.0)
             if op == "*":

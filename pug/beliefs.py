@@ -181,8 +181,9 @@ class CCondition:
         self.is_concept = pattern.type in concept_names
 
 
-def match_conditions(conds: tuple[CCondition, ...], state: BeliefState, env: dict,
-                     veracity: float = 1.0) -> Iterator[tuple[dict, float]]:
+def match_conditions(
+    conds: tuple[CCondition, ...], state: BeliefState, env: dict, veracity: float = 1.0
+) -> Iterator[tuple[dict, float]]:
     """Bindings that satisfy the conditions, with the conjunction's veracity."""
     if not conds:
         yield env, veracity

@@ -1,23 +1,644 @@
-"""`pug check`: load files and validate their knowledge, reporting every error."""
+"""`pug check`: load files and validate their knowledge, reporting every error.
+
+Loading (pug/syntax/loader.py) finds what is wrong with the text and its structure:
+syntax, unknown or missing fields, bad numbers, include cycles, missing includes,
+duplicate definitions. The `Checker` then validates the meaning of what loaded, each
+rule naming the exact place it was broken (docs/language.md, "What `pug check`
+checks", is the reference):
+
+* variables: every variable an expression, a head or a :target uses is bound: by an
+  :elements pattern, a :conditions pattern not inside (not ...), an earlier :binds,
+  a motive's head (matched against beliefs), or a skill's :target ^id (matched against
+  the goal it serves). Head arguments of skills and processes are *not* binders: they
+  name what the :elements bind. A function body uses only its parameters.
+* names: a :conditions predicate is a concept or an entity type (a type used in some
+  :elements, a scenario's :entities or a control declaration); a :target, a motive's
+  head and a scenario goal are concepts; an operator is a primitive of pug/expr.py or a
+  `function`, called with the right number of arguments; every skill :control
+  attribute is declared by (control TYPE ^attr :max M). Near misses get a "did you mean".
+* structure: no recursive functions, no concept defined through itself via :conditions,
+  $MISMATCH only in a skill's :control, a scenario's world is known, and its goals are
+  concept instances over constant ids.
+
+A name left undefined because its own definition had an error (or because a whole file
+could not be read) is not reported again where it is used.
+"""
 
 from __future__ import annotations
 
-from pug.errors import PugError, PugErrors
+from collections.abc import Iterable, Iterator
+
+from pug.errors import PugError, Span, did_you_mean
+from pug.expr import PRIMITIVES
+from pug.memory import KnowledgeBase
+from pug.syntax import ast
 from pug.syntax.loader import Loader
 
+KNOWN_WORLDS = ("rover2d", "process")
+MISMATCH = "$MISMATCH"
+RESERVED = frozenset(PRIMITIVES) | {"cond"}  # operator names a `function` may not take
 
-def check_files(files) -> tuple[list[PugError], dict[str, str]]:
+
+def check_files(files: Iterable[str]) -> tuple[list[PugError], dict[str, str]]:
+    """Load and check each file on its own (with its includes); every error found, each
+    once even when several files include the same one, and the texts they point into."""
     errors: list[PugError] = []
     sources: dict[str, str] = {}
+    seen: set[tuple[Span | None, str]] = set()
     for name in files:
         loader = Loader()
         loader.load(name)
-        errors.extend(loader.errors)
         sources.update(loader.kb.sources)
+        found = list(loader.errors)
+        found += Checker(loader.kb, loader.modules, broken=loader.broken, incomplete=loader.incomplete).run()
+        found += _no_forms(str(name), loader, found)
+        for error in _ordered(found, loader.kb.files):
+            key = (error.span, error.message)
+            if key not in seen:
+                seen.add(key)
+                errors.append(error)
     return errors, sources
 
 
+def check_kb(kb: KnowledgeBase, modules: Iterable[ast.Module] | None = None) -> list[PugError]:
+    """The semantic errors of a knowledge base (e.g. one the learner extended)."""
+    return Checker(kb, modules).run()
+
+
 def check_or_raise(files) -> None:
+    from pug.errors import PugErrors
+
     errors, _ = check_files(files)
     if errors:
         raise PugErrors(errors)
+
+
+def _no_forms(name: str, loader: Loader, found: list[PugError]) -> list[PugError]:
+    """A file named to `pug check` that holds no forms at all is an error (an empty or
+    comment-only file is almost always the wrong file)."""
+    module = next((m for m in loader.modules if m.file == name), None)
+    if module is None or module.forms:
+        return []
+    if any(e.span is not None and e.span.file == name for e in found):
+        return []
+    return [PugError(Span(name, 1, 1), "file holds no forms", source=loader.kb.sources.get(name))]
+
+
+def _ordered(errors: list[PugError], files: list[str]) -> list[PugError]:
+    rank = {f: i for i, f in enumerate(files)}
+
+    def key(e: PugError):
+        if e.span is None:
+            return (2, 0, 0, 0)
+        return (0 if e.span.file in rank else 1, rank.get(e.span.file, 0), e.span.line, e.span.column)
+
+    return sorted(errors, key=key)
+
+
+# ---------------------------------------------------------------- helpers over the AST
+
+
+def _pattern_vars(pattern: ast.Pattern) -> Iterator[ast.Var]:
+    """The variables a pattern binds when matched (slot values and tuple items)."""
+    for slot in pattern.slots:
+        v = slot.value
+        if isinstance(v, ast.Var):
+            yield v
+        elif isinstance(v, ast.Tuple):
+            for item in v.items:
+                if isinstance(item, ast.Var):
+                    yield item
+
+
+def _positive(conditions: Iterable[ast.Condition]) -> Iterator[ast.Pattern]:
+    for c in conditions:
+        if isinstance(c, ast.Pattern):
+            yield c
+
+
+def _condition_pattern(c: ast.Condition) -> ast.Pattern:
+    return c.pattern if isinstance(c, ast.Not) else c
+
+
+def _exprs(expr: ast.Expr) -> Iterator[ast.Expr]:
+    """Every sub-expression, outermost first."""
+    stack = [expr]
+    while stack:
+        e = stack.pop()
+        yield e
+        if isinstance(e, ast.Call):
+            stack.extend(reversed(e.args))
+        elif isinstance(e, ast.Cond):
+            for clause in reversed(e.clauses):
+                stack.append(clause.value)
+                stack.append(clause.test)
+
+
+def _values(value: ast.Value) -> Iterator[ast.Expr]:
+    if isinstance(value, ast.Tuple):
+        for item in value.items:
+            yield from _exprs(item)
+    else:
+        yield from _exprs(value)
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
+
+
+def _sccs(graph: dict[str, list[str]]) -> list[list[str]]:
+    """Strongly connected components (Tarjan, iterative), each in discovery order."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    on_stack: set[str] = set()
+    stack: list[str] = []
+    out: list[list[str]] = []
+    counter = 0
+    for root in graph:
+        if root in index:
+            continue
+        work = [(root, iter(graph[root]))]
+        index[root] = low[root] = counter
+        counter += 1
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            node, it = work[-1]
+            advanced = False
+            for nxt in it:
+                if nxt not in graph:
+                    continue
+                if nxt not in index:
+                    index[nxt] = low[nxt] = counter
+                    counter += 1
+                    stack.append(nxt)
+                    on_stack.add(nxt)
+                    work.append((nxt, iter(graph[nxt])))
+                    advanced = True
+                    break
+                if nxt in on_stack:
+                    low[node] = min(low[node], index[nxt])
+            if advanced:
+                continue
+            work.pop()
+            if work:
+                parent = work[-1][0]
+                low[parent] = min(low[parent], low[node])
+            if low[node] == index[node]:
+                component = []
+                while True:
+                    member = stack.pop()
+                    on_stack.discard(member)
+                    component.append(member)
+                    if member == node:
+                        break
+                out.append(component[::-1])
+    return out
+
+
+def _cycle_path(graph: dict[str, list[str]], start: str, members: set[str]) -> list[str]:
+    """A shortest cycle through `start` inside one component: start -> ... -> start."""
+    previous: dict[str, str] = {}
+    frontier = [start]
+    while frontier:
+        nxt_frontier = []
+        for node in frontier:
+            for nxt in graph.get(node, ()):
+                if nxt not in members:
+                    continue
+                if nxt == start:
+                    path = [node]
+                    while path[-1] != start:
+                        path.append(previous[path[-1]])
+                    return [*reversed(path), start]
+                if nxt not in previous:
+                    previous[nxt] = node
+                    nxt_frontier.append(nxt)
+        frontier = nxt_frontier
+    return [start, start]
+
+
+# ---------------------------------------------------------------- the checker
+
+
+class Checker:
+    """Semantic validation of loaded knowledge; `run()` returns every error found."""
+
+    def __init__(
+        self,
+        kb: KnowledgeBase,
+        modules: Iterable[ast.Module] | None = None,
+        *,
+        broken: set[tuple[str, str]] | frozenset = frozenset(),
+        incomplete: bool = False,
+    ) -> None:
+        self.kb = kb
+        if modules is None:
+            forms: list[ast.Form] = [
+                *kb.functions.values(),
+                *kb.controls.values(),
+                *kb.concepts.values(),
+                *kb.skills.values(),
+                *kb.processes.values(),
+                *kb.motives,
+                *kb.scenarios.values(),
+            ]
+        else:
+            forms = [f for m in modules for f in m.forms]
+        self.forms = forms
+        self.broken = broken
+        self.incomplete = incomplete
+        self.errors: list[PugError] = []
+        self._unbound_seen: set[str] = set()
+        self.concepts = kb.concepts
+        self.functions = kb.functions
+        # entity type -> where first used: in :elements, or (declared) in a scenario's
+        # :entities or a control declaration
+        self.entity_types: dict[str, Span | None] = {}
+        self.declared_types: dict[str, Span | None] = {}
+        for form in forms:
+            if isinstance(form, (ast.Concept, ast.Skill, ast.Process, ast.Motive)):
+                for p in form.elements:
+                    self.entity_types.setdefault(p.type, p.span)
+            elif isinstance(form, ast.Scenario):
+                for p in form.entities:
+                    self.declared_types.setdefault(p.type, p.span)
+            elif isinstance(form, ast.Control):
+                self.declared_types.setdefault(form.entity, form.span)
+        for name, span in self.declared_types.items():
+            self.entity_types.setdefault(name, span)
+        self.declared: dict[str, list[str]] = {}  # entity type -> declared control attributes
+        for entity, attr in kb.controls:
+            self.declared.setdefault(entity, []).append(attr)
+        self._operators = sorted(set(PRIMITIVES) | set(self.functions))
+
+    # ------------------------------------------------------------ reporting
+    def error(self, span: Span | None, message: str) -> None:
+        source = self.kb.sources.get(span.file) if span is not None else None
+        self.errors.append(PugError(span, message, source=source))
+
+    def missing_ok(self, kind: str, name: str) -> bool:
+        """Whether an undefined name may just be one whose definition failed to load."""
+        return self.incomplete or (kind, name) in self.broken
+
+    def run(self) -> list[PugError]:
+        for form in self.forms:
+            self._unbound_seen: set[str] = set()  # each unbound variable once per form
+            match form:
+                case ast.Function():
+                    self.check_function(form)
+                case ast.Concept():
+                    self.check_concept(form)
+                case ast.Skill():
+                    self.check_skill(form)
+                case ast.Process():
+                    self.check_process(form)
+                case ast.Motive():
+                    self.check_motive(form)
+                case ast.Scenario():
+                    self.check_scenario(form)
+        self.check_recursive_functions()
+        self.check_concept_cycles()
+        return self.errors
+
+    # ------------------------------------------------------------ expressions
+    def expr(self, expr: ast.Expr, bound: set[str], where: str, *, mismatch: bool = False) -> None:
+        """Check one expression: variables bound, operators known with the right arity,
+        architecture values ($MISMATCH) only where they exist."""
+        for e in _exprs(expr):
+            if isinstance(e, ast.Var):
+                if e.name not in bound:
+                    self.unbound(e, bound, where)
+            elif isinstance(e, ast.Sym):
+                self.symbol(e, mismatch)
+            elif isinstance(e, ast.Call):
+                self.call(e)
+
+    def unbound(self, var: ast.Var, bound: set[str], where: str) -> None:
+        if var.name in self._unbound_seen:
+            return
+        self._unbound_seen.add(var.name)
+        hint = did_you_mean("?" + var.name, ["?" + b for b in bound])
+        self.error(var.span, f"unbound variable ?{var.name} in {where}{hint}")
+
+    def symbol(self, sym: ast.Sym, mismatch: bool) -> None:
+        if not sym.name.startswith("$"):
+            return
+        if sym.name == MISMATCH:
+            if not mismatch:
+                self.error(
+                    sym.span, "$MISMATCH (the error signal 1 - V of a skill's target) exists only in a skill's :control"
+                )
+            return
+        hint = did_you_mean(sym.name, [MISMATCH])
+        self.error(sym.span, f"unknown architecture value '{sym.name}'; the only one is $MISMATCH{hint}")
+
+    def call(self, call: ast.Call) -> None:
+        span = call.op_span or call.span
+        if call.op in PRIMITIVES:
+            lo, hi = PRIMITIVES[call.op]
+            n = len(call.args)
+            if n < lo or (hi is not None and n > hi):
+                if hi is None:
+                    wanted = f"at least {_plural(lo, 'argument')}"
+                elif lo == hi:
+                    wanted = _plural(lo, "argument")
+                else:
+                    wanted = f"{lo} to {hi} arguments"
+                self.error(span, f"wrong number of arguments: '{call.op}' takes {wanted}, not {n}")
+            return
+        function = self.functions.get(call.op)
+        if function is not None:
+            if len(call.args) != len(function.params):
+                params = " ".join("?" + p for p in function.params)
+                self.error(
+                    span,
+                    f"wrong number of arguments: function '{call.op}' takes "
+                    f"{_plural(len(function.params), 'argument')} ({params}), not {len(call.args)}",
+                )
+            return
+        if self.missing_ok("function", call.op):
+            return
+        self.error(span, f"unknown function '{call.op}'{did_you_mean(call.op, self._operators)}")
+
+    def value(self, value: ast.Value, bound: set[str], where: str, *, mismatch: bool = False) -> None:
+        if isinstance(value, ast.Tuple):
+            for item in value.items:
+                self.expr(item, bound, where, mismatch=mismatch)
+        else:
+            self.expr(value, bound, where, mismatch=mismatch)
+
+    def match_symbols(self, pattern: ast.Pattern) -> None:
+        """Constants in a pattern that is matched: only `$` names need a look."""
+        for slot in pattern.slots:
+            for e in _values(slot.value):
+                if isinstance(e, ast.Sym):
+                    self.symbol(e, False)
+
+    # ------------------------------------------------------------ shared fields
+    def elements(self, patterns: tuple[ast.Pattern, ...], bound: set[str]) -> None:
+        for p in patterns:
+            if p.type in self.concepts:
+                self.error(
+                    p.span,
+                    f"'{p.type}' is a concept, but :elements match entities (percepts); "
+                    f"put concept instances in :conditions",
+                )
+            self.match_symbols(p)
+            bound.update(v.name for v in _pattern_vars(p))
+
+    def conditions(self, conditions: tuple[ast.Condition, ...], bound: set[str]) -> None:
+        for c in conditions:
+            p = _condition_pattern(c)
+            self.predicate(p, ":conditions", allow_entities=True)
+            self.match_symbols(p)
+        for p in _positive(conditions):
+            bound.update(v.name for v in _pattern_vars(p))
+
+    def predicate(self, p: ast.Pattern, where: str, *, allow_entities: bool) -> None:
+        name = p.type
+        if name in self.concepts:
+            return
+        if name in self.entity_types:
+            if not allow_entities:
+                self.error(p.span, f"{where} must be a concept instance, but '{name}' is an entity type")
+            return
+        if self.missing_ok("concept", name):
+            return
+        candidates = list(self.concepts) + (list(self.entity_types) if allow_entities else [])
+        what = "no concept defines it and it is not an entity type" if allow_entities else "no concept defines it"
+        self.error(p.span, f"undefined predicate '{name}' in {where}: {what}{did_you_mean(name, candidates)}")
+
+    def binds(self, binds: tuple[ast.Bind, ...], bound: set[str]) -> None:
+        for b in binds:
+            self.expr(b.expr, bound, ":binds")
+            if b.var in bound:
+                self.error(b.span, f"?{b.var} is already bound; :binds must introduce a new variable")
+            bound.add(b.var)
+
+    def head_args(self, head: ast.Head, bound: set[str], kind: str) -> None:
+        for arg in head.args:
+            if isinstance(arg, ast.Var) and arg.name not in bound and arg.name not in self._unbound_seen:
+                self._unbound_seen.add(arg.name)
+                hint = did_you_mean("?" + arg.name, ["?" + b for b in bound])
+                self.error(
+                    arg.span,
+                    f"unbound variable ?{arg.name} in the {kind}'s head: head arguments must "
+                    f"appear in :elements or :conditions{hint}",
+                )
+
+    def id_required(self, p: ast.Pattern, where: str) -> bool:
+        if p.get("id") is None:
+            self.error(p.span, f"{where} needs ^id to say which entity it is about")
+            return False
+        return True
+
+    # ------------------------------------------------------------ forms
+    def check_function(self, f: ast.Function) -> None:
+        if f.name in RESERVED:
+            self.error(f.span, f"function '{f.name}' has the name of a primitive; choose another name")
+        params = set(f.params)
+        for e in _exprs(f.body):
+            if isinstance(e, ast.Var) and e.name not in params:
+                if e.name in self._unbound_seen:
+                    continue
+                self._unbound_seen.add(e.name)
+                hint = did_you_mean("?" + e.name, ["?" + p for p in f.params])
+                self.error(
+                    e.span,
+                    f"unbound variable ?{e.name} in function '{f.name}': a body may use only its parameters{hint}",
+                )
+            elif isinstance(e, ast.Sym):
+                self.symbol(e, False)
+            elif isinstance(e, ast.Call):
+                self.call(e)
+
+    def check_concept(self, c: ast.Concept) -> None:
+        bound: set[str] = set()
+        self.elements(c.elements, bound)
+        self.conditions(c.conditions, bound)
+        self.binds(c.binds, bound)
+        if c.veracity is not None:
+            self.expr(c.veracity, bound, ":veracity")
+        for slot in c.head.slots:
+            self.value(slot.value, bound, "the concept's head")
+        if c.name in self.declared_types:
+            where = self.declared_types[c.name]
+            at = f" (used as one at {where})" if where else ""
+            self.error(c.head.span, f"concept '{c.name}' has the name of an entity type{at}")
+
+    def check_skill(self, s: ast.Skill) -> None:
+        bound: set[str] = set()
+        self.elements(s.elements, bound)
+        self.conditions(s.conditions, bound)
+        target = None
+        if s.target is not None:
+            target = _condition_pattern(s.target)
+            ident = target.get("id")
+            if ident is not None:  # matched against the goal the skill is retrieved for
+                bound.update(v.name for v in _values(ident) if isinstance(v, ast.Var))
+        self.head_args(s.head, bound, "skill")
+        self.binds(s.binds, bound)
+        for p in s.control:
+            self.control(p, bound)
+        if target is not None:
+            self.predicate(target, "the :target", allow_entities=False)
+            if self.id_required(target, "the :target"):
+                for slot in target.slots:
+                    self.value(slot.value, bound, ":target")
+
+    def control(self, p: ast.Pattern, bound: set[str]) -> None:
+        has_id = self.id_required(p, "a :control pattern")
+        attrs = [slot for slot in p.slots if slot.attr != "id"]
+        if has_id and not attrs:
+            self.error(p.span, "a :control pattern names no control attribute, e.g. (robot ^id ?r ^move-rate +)")
+        for slot in p.slots:
+            if slot.attr == "id":
+                self.value(slot.value, bound, ":control")
+                continue
+            if (p.type, slot.attr) not in self.kb.controls and not self.missing_ok("control", f"{p.type} ^{slot.attr}"):
+                declared = self.declared.get(p.type, [])
+                if declared:
+                    hint = did_you_mean("^" + slot.attr, ["^" + a for a in declared])
+                else:
+                    hint = did_you_mean(f"{p.type} ^{slot.attr}", [f"{t} ^{a}" for t, a in self.kb.controls])
+                self.error(
+                    slot.span,
+                    f"control attribute ^{slot.attr} of '{p.type}' is not declared: "
+                    f"it needs (control {p.type} ^{slot.attr} :max M){hint}",
+                )
+            v = slot.value
+            if isinstance(v, ast.Sym) and v.name in ("+", "-"):
+                continue  # a qualitative sign (paper §3.1)
+            self.value(v, bound, ":control", mismatch=True)
+
+    def check_process(self, p: ast.Process) -> None:
+        bound: set[str] = set()
+        self.elements(p.elements, bound)
+        self.conditions(p.conditions, bound)
+        self.head_args(p.head, bound, "process")
+        self.binds(p.binds, bound)
+        for change in p.changes:
+            if change.type not in self.entity_types and not self.incomplete:
+                hint = did_you_mean(change.type, list(self.entity_types))
+                self.error(change.span, f"unknown entity type '{change.type}' in :changes{hint}")
+            self.id_required(change, "a :changes pattern")
+            for slot in change.slots:
+                self.value(slot.value, bound, ":changes")
+
+    def check_motive(self, m: ast.Motive) -> None:
+        bound: set[str] = set()
+        head = m.head
+        if head.type not in self.concepts and not self.missing_ok("concept", head.type):
+            hint = did_you_mean(head.type, list(self.concepts))
+            self.error(
+                head.span, f"undefined predicate '{head.type}' in the motive's head: no concept defines it{hint}"
+            )
+        self.match_symbols(head)
+        bound.update(v.name for v in _pattern_vars(head))  # matched against beliefs
+        self.elements(m.elements, bound)
+        self.conditions(m.conditions, bound)
+        self.binds(m.binds, bound)
+        if m.function is not None:
+            self.expr(m.function, bound, ":function")
+
+    def check_scenario(self, s: ast.Scenario) -> None:
+        if s.world not in KNOWN_WORLDS:
+            hint = did_you_mean(s.world, KNOWN_WORLDS)
+            self.error(
+                s.world_span or s.span, f"unknown world '{s.world}': :world is {' or '.join(KNOWN_WORLDS)}{hint}"
+            )
+        ids: dict[object, Span | None] = {}
+        for entity in s.entities:
+            ident = entity.get("id")
+            if ident is None:
+                self.error(entity.span, "an entity needs ^id, e.g. (robot ^id R1 ...)")
+                continue
+            key = _constant(ident)
+            if key in ids:
+                first = ids[key]
+                self.error(
+                    entity.span, f"two entities have ^id {_show(ident)} (first at {first or 'unknown location'})"
+                )
+            else:
+                ids[key] = entity.span
+        for goal in s.goals:
+            p = _condition_pattern(goal)
+            self.predicate(p, "a scenario goal", allow_entities=False)
+            ident = p.get("id")
+            if ident is None:
+                self.error(
+                    p.span, "a scenario goal needs ^id naming the entities it is about, e.g. (robot-at ^id (R1 O1))"
+                )
+            for slot in p.slots:
+                for e in _values(slot.value):
+                    if isinstance(e, ast.Var):
+                        self.error(
+                            e.span, f"a scenario goal must be a concept instance with constant ids, not ?{e.name}"
+                        )
+                    elif isinstance(e, (ast.Call, ast.Cond)):
+                        self.error(e.span, "a scenario goal must be a concept instance with constant ids")
+            if ident is not None and ids:
+                for item in ident.items if isinstance(ident, ast.Tuple) else (ident,):
+                    if isinstance(item, ast.Sym) and item.name not in ids:
+                        hint = did_you_mean(item.name, [str(i) for i in ids])
+                        self.error(item.span, f"goal names '{item.name}', which no entity in :entities has{hint}")
+
+    # ------------------------------------------------------------ whole knowledge base
+    def check_recursive_functions(self) -> None:
+        graph: dict[str, list[str]] = {}
+        for f in self.functions.values():
+            graph[f.name] = [e.op for e in _exprs(f.body) if isinstance(e, ast.Call) and e.op in self.functions]
+        for component in _sccs(graph):
+            name = component[0]
+            if len(component) == 1 and name not in graph[name]:
+                continue
+            members = set(component)
+            first = min(component, key=lambda n: _order(self.functions[n].span))
+            path = _cycle_path(graph, first, members)
+            body = self.functions[first].body
+            call = next((e for e in _exprs(body) if isinstance(e, ast.Call) and e.op == path[1]), None)
+            self.error(
+                (call.op_span or call.span) if call is not None else self.functions[first].span,
+                f"recursive function: {' -> '.join(path)} (functions may not call themselves, directly or not)",
+            )
+
+    def check_concept_cycles(self) -> None:
+        graph: dict[str, list[str]] = {}
+        for c in self.concepts.values():
+            graph[c.name] = [
+                _condition_pattern(x).type for x in c.conditions if _condition_pattern(x).type in self.concepts
+            ]
+        for component in _sccs(graph):
+            name = component[0]
+            if len(component) == 1 and name not in graph[name]:
+                continue
+            members = set(component)
+            first = min(component, key=lambda n: _order(self.concepts[n].span))
+            path = _cycle_path(graph, first, members)
+            cond = next((x for x in self.concepts[first].conditions if _condition_pattern(x).type == path[1]), None)
+            self.error(
+                cond.span if cond is not None else self.concepts[first].span,
+                f"cyclic concept definition: {' -> '.join(path)} (a concept may not depend on itself through :conditions)",
+            )
+
+
+def _order(span: Span | None) -> tuple[str, int, int]:
+    return (span.file, span.line, span.column) if span else ("", 0, 0)
+
+
+def _constant(value: ast.Value) -> object:
+    if isinstance(value, ast.Tuple):
+        return tuple(_constant(v) for v in value.items)
+    if isinstance(value, (ast.Num, ast.Str)):
+        return value.value
+    if isinstance(value, ast.Sym):
+        return value.name
+    return value
+
+
+def _show(value: ast.Value) -> str:
+    if isinstance(value, ast.Tuple):
+        return "(" + " ".join(_show(v) for v in value.items) + ")"
+    c = _constant(value)
+    return str(c)

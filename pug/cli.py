@@ -49,7 +49,9 @@ def main() -> None:
 
 def _run_options(fn):
     options = [
-        click.option("--trace", "trace_path", type=click.Path(dir_okay=False), help="Write the run trace (JSON lines)."),
+        click.option(
+            "--trace", "trace_path", type=click.Path(dir_okay=False), help="Write the run trace (JSON lines)."
+        ),
         click.option("--plot", "plot_path", type=click.Path(dir_okay=False), help="Draw the run (.png or .svg)."),
         click.option("--kb", "kb_paths", multiple=True, type=click.Path(), help="Extra knowledge (repeatable)."),
         click.option("--no-learn", is_flag=True, help="Do not learn; a missing skill is a retrieval failure only."),
@@ -81,8 +83,9 @@ def _execute(scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, qu
         except OSError as exc:
             raise PugError(None, f"cannot write trace {trace_path}: {exc.strerror}") from None
     try:
-        session = make_session(path, kb_paths, learn=not no_learn, trace_stream=trace_stream,
-                               max_cycles=max_cycles, reporter=reporter)
+        session = make_session(
+            path, kb_paths, learn=not no_learn, trace_stream=trace_stream, max_cycles=max_cycles, reporter=reporter
+        )
         result = session.agent.run()
     finally:
         if trace_stream is not None:

@@ -290,8 +290,11 @@ def _compile_function(form: ast.Function, library: FunctionLibrary) -> Callable:
 def _bindings(env: Mapping) -> str:
     if not env:
         return ""
-    shown = ", ".join(f"?{k}={_show(v)}" for k, v in sorted(env.items(), key=lambda kv: str(kv[0]))
-                      if not str(k).startswith("$") or k == "$MISMATCH")
+    shown = ", ".join(
+        f"?{k}={_show(v)}"
+        for k, v in sorted(env.items(), key=lambda kv: str(kv[0]))
+        if not str(k).startswith("$") or k == "$MISMATCH"
+    )
     return f" (with {shown})" if shown else ""
 
 
@@ -314,26 +317,26 @@ class _Walker:
 
     def walk(self, e: ast.Expr) -> object:
         match e:
-            case ast.Num(value=v):                       # 3.0
+            case ast.Num(value=v):  # 3.0
                 return v
-            case ast.Var(name=n):                        # ?d
+            case ast.Var(name=n):  # ?d
                 if n not in self.env:
                     raise self.fault(e, f"variable ?{n} is not bound")
                 return self.env[n]
-            case ast.Sym(name=n):                        # t, target, $MISMATCH
+            case ast.Sym(name=n):  # t, target, $MISMATCH
                 if n.startswith("$"):
                     if n not in self.env:
                         raise self.fault(e, f"{n} has no value here")
                     return self.env[n]
                 return True if n in TRUE_SYMBOLS else n
-            case ast.Str(value=v):                       # "text"
+            case ast.Str(value=v):  # "text"
                 return v
-            case ast.Cond(clauses=clauses):              # (cond (test value) ...)
+            case ast.Cond(clauses=clauses):  # (cond (test value) ...)
                 for c in clauses:
                     if self.walk(c.test):
                         return self.walk(c.value)
                 raise self.fault(e, "no cond clause applies")
-            case ast.Call(op=op, args=args):             # (op arg ...)
+            case ast.Call(op=op, args=args):  # (op arg ...)
                 return self.call(e, op, args)
         raise TypeError(f"not an expression: {e!r}")
 

@@ -103,7 +103,7 @@ class Learner:
     # ------------------------------------------------------------ entry point
     def learn(self, goal: Goal, state: BeliefState, exclude: frozenset, where: str, cycle: int) -> bool:
         """Try to learn skills (and affordance concepts) for goal; True if any added."""
-        attempt = (goal.predicate, goal.negated, exclude)
+        attempt = (goal, exclude)
         if attempt in self._failed and cycle - self._failed[attempt] < RETRY_AFTER:
             return False
         try:
@@ -122,16 +122,22 @@ class Learner:
             self._failed[attempt] = cycle
             return False
         for skill, concept in forms:
-            provenance = (f"learned by pug: scenario {self.scenario or '?'}, cycle {cycle}, "
-                          f"goal {goal.text()} ({where})")
+            provenance = f"learned by pug: scenario {self.scenario or '?'}, cycle {cycle}, goal {goal.text()} ({where})"
             skill = _with_comment(skill, provenance)
             concept = _with_comment(concept, provenance)
             self.kb.learn(concept)
             self.kb.learn(skill)
             for kind, form in (("concept", concept), ("skill", skill)):
                 if self.trace:
-                    self.trace.emit("learned", cycle=cycle, kind=kind, name=form.name, goal=goal.text(),
-                                    where=where, source=print_form(form))
+                    self.trace.emit(
+                        "learned",
+                        cycle=cycle,
+                        kind=kind,
+                        name=form.name,
+                        goal=goal.text(),
+                        where=where,
+                        source=print_form(form),
+                    )
                 if self.reporter:
                     self.reporter.learned(cycle, kind, form.name, goal, where)
         return True
@@ -182,32 +188,52 @@ class Learner:
             raise LearningFailure(f"{goal.text()}: the processes that change it have no control attribute")
         if not candidates:
             changed = {var for inst in instances for var in inst.increments}
-            unchanged = sorted({f"^{attr} of {elements[i].type}" for var, (i, attr) in read.items()
-                                if var not in changed})
+            unchanged = sorted(
+                {f"^{attr} of {elements[i].type}" for var, (i, attr) in read.items() if var not in changed}
+            )
             taken = ", ".join(sorted(c.attr for c in controls.values()))
             why = f"no process changes {', '.join(unchanged)}; " if unchanged else ""
-            raise LearningFailure(f"{goal.text()}: {why}the processes that change the rest are driven by "
-                                  f"{taken}, already set by the skill this goal serves")
+            raise LearningFailure(
+                f"{goal.text()}: {why}the processes that change the rest are driven by "
+                f"{taken}, already set by the skill this goal serves"
+            )
 
         library = FunctionLibrary(self.kb.functions)
         env = self._current_env(elements, head_ids, goal, state)
+        if env is None:
+            raise LearningFailure(f"{goal.text()}: its entities are not all perceived, so there is no state to analyse")
+        changeable = {
+            (ch.type, slot.attr)
+            for p in self.kb.processes.values()
+            for ch in p.changes
+            for slot in ch.slots
+            if slot.attr != "id"
+        }
         learned = []
+        known = []
+        reasons = []
         for control in candidates:
-            result = self._compile_affordance(target, goal, core, elements, read, instances, control, library, env)
-            if result is None:
+            result = self._compile_affordance(core, elements, read, instances, control, library, env, changeable)
+            if isinstance(result, str):
+                reasons.append(f"^{control.attr}: {result}")
                 continue
             sign, u_expr_of_sign, umax = result
             key = (target.name, goal.negated, control.entity_type, control.attr, sign)
             if key in self.keys:
+                known.append(self.keys[key])
                 continue
-            skill, concept = self._forms(target, goal, elements, head_ids, control, sign, u_expr_of_sign, umax,
-                                         instances)
+            skill, concept = self._forms(
+                target, goal, elements, head_ids, control, sign, u_expr_of_sign, umax, instances
+            )
             self.keys[key] = skill.name
             learned.append((skill, concept))
+        if not learned and not known:
+            raise LearningFailure(f"{goal.text()}: no control can raise '{target.name}' here ({'; '.join(reasons)})")
         return learned
 
-    def _instances(self, process: ast.Process, elements: list[_Element], read: dict[str, tuple[int, str]],
-                   taken: set[str]) -> list[_ProcessInstance]:
+    def _instances(
+        self, process: ast.Process, elements: list[_Element], read: dict[str, tuple[int, str]], taken: set[str]
+    ) -> list[_ProcessInstance]:
         out = []
         read_at = {(i, attr): var for var, (i, attr) in read.items()}
         for change in process.changes:
@@ -220,13 +246,21 @@ class Learner:
                 if not any((i, s.attr) in read_at for s in change.slots if s.attr != "id"):
                     continue
                 inst = self._unify(process, ent.name, i, elements, read_at, taken)
-                if inst is not None and all(inst.increments.keys() != o.increments.keys() or
-                                            inst.process is not o.process for o in out):
+                if inst is not None and all(
+                    inst.increments.keys() != o.increments.keys() or inst.process is not o.process for o in out
+                ):
                     out.append(inst)
         return out
 
-    def _unify(self, process: ast.Process, entity_var: str, index: int, elements: list[_Element],
-               read_at: dict[tuple[int, str], str], taken: set[str]) -> _ProcessInstance | None:
+    def _unify(
+        self,
+        process: ast.Process,
+        entity_var: str,
+        index: int,
+        elements: list[_Element],
+        read_at: dict[tuple[int, str], str],
+        taken: set[str],
+    ) -> _ProcessInstance | None:
         """Map the process's variables into the merged concept's namespace."""
         names: dict[str, ast.Expr] = {}
         controls: dict[str, tuple[str, str, str]] = {}
@@ -240,8 +274,6 @@ class Learner:
             if pid_name == entity_var:
                 j = index
             elif len(by_type.get(pattern.type, [])) == 1 and by_type[pattern.type][0] != index:
-                j = by_type[pattern.type][0]
-            elif len(by_type.get(pattern.type, [])) == 1 and pattern.type != elements[index].type:
                 j = by_type[pattern.type][0]
             else:
                 j = None
@@ -295,8 +327,10 @@ class Learner:
                     increments[var] = ast.Call("+", (increments[var], delta)) if var in increments else delta
         if not increments:
             return None
-        conditions = [algebra.rename_condition(c, {k: v.name for k, v in names.items() if isinstance(v, ast.Var)})
-                      for c in process.conditions]
+        conditions = [
+            algebra.rename_condition(c, {k: v.name for k, v in names.items() if isinstance(v, ast.Var)})
+            for c in process.conditions
+        ]
         return _ProcessInstance(process, increments, controls, conditions)
 
     def _current_env(self, elements, head_ids, goal: Goal, state: BeliefState) -> dict | None:
@@ -309,7 +343,7 @@ class Learner:
             return env
         return None
 
-    def _u_expr(self, core, read, instances, control: _Control, sign: float) -> ast.Expr:
+    def _u_expr(self, core, read, instances, control: _Control, sign: float) -> tuple[ast.Expr, bool]:
         """?next - ?now for a full-effect step of `control` with `sign`, others at rest."""
         value = ast.Num(sign * control.max)
         mapping: dict[str, list[ast.Expr]] = {}
@@ -329,31 +363,29 @@ class Learner:
         nxt = {var: algebra.fold(ast.Call("+", (ast.Var(var), *deltas))) for var, deltas in mapping.items()}
         return ast.Call("-", (algebra.substitute(core, nxt), core)), bool(mapping)
 
-    def _compile_affordance(self, target, goal, core, elements, read, instances, control, library, env):
-        if env is None:
-            return None
+    def _compile_affordance(self, core, elements, read, instances, control, library, env, changeable):
+        """(sign, ?u expression, ?umax) for one control, or why there is none."""
         values = {}
         exprs = {}
         for sign in (1.0, -1.0):
             u_expr, changes = self._u_expr(core, read, instances, control, sign)
             if not changes:
-                return None
+                return "it drives no process that changes what the target reads"
             exprs[sign] = u_expr
             fn = compile_expr(u_expr, library)
-            values[sign] = [_safe(fn, e) for e in [env, *_probes(env, free_vars(u_expr), elements)]]
-        now = {s: v[0] for s, v in values.items()}
-        if max(x for x in now.values() if x is not None) > EPS if any(x is not None for x in now.values()) \
-                else False:
-            sign = 1.0 if (now[1.0] or 0.0) >= (now[-1.0] or 0.0) else -1.0
+            probes = _probes(env, _changeable_vars(elements, changeable) & free_vars(u_expr))
+            values[sign] = [_safe(fn, e) for e in [env, *probes]]
+        now = {s: v[0] if v[0] is not None else 0.0 for s, v in values.items()}
+        if max(now.values()) > EPS:
+            sign = 1.0 if now[1.0] >= now[-1.0] else -1.0
         else:
+            # neither sign helps in this state: take the one that helps where it can
             best = {s: max((x for x in v if x is not None), default=0.0) for s, v in values.items()}
             if max(best.values()) <= EPS:
-                return None
+                return "neither sign raises it, here or in any probe state"
             sign = 1.0 if best[1.0] >= best[-1.0] else -1.0
         umax = max((x for x in values[sign] if x is not None), default=0.0)
-        if umax <= EPS:
-            return None
-        return sign, exprs[sign], float(f"{umax:.6g}")
+        return sign, exprs[sign], _round_down(umax)
 
     def _forms(self, target, goal, elements, head_ids, control, sign, u_expr, umax, instances):
         stem = control.attr[:-5] if control.attr.endswith("-rate") else control.attr
@@ -363,19 +395,25 @@ class Learner:
         id_value = target.head.get("id")
         head_args = tuple(ast.Var(v) for v in head_ids)
         # the affordance concept (§4.3)
-        now = u_expr.args[1]
-        nxt = u_expr.args[0]
-        binds = (ast.Bind("now", now), ast.Bind("next", nxt),
-                 ast.Bind("u", ast.Call("-", (ast.Var("next"), ast.Var("now")))))
+        now = algebra.fold(u_expr.args[1])
+        nxt = algebra.fold(u_expr.args[0])
+        binds = (
+            ast.Bind("now", now),
+            ast.Bind("next", nxt),
+            ast.Bind("u", ast.Call("-", (ast.Var("next"), ast.Var("now")))),
+        )
         u = ast.Var("u")
-        veracity = ast.Cond((
-            ast.CondClause(ast.Call("<=", (u, ast.Num(0.0))), ast.Num(0.0)),
-            ast.CondClause(ast.Call(">=", (u, ast.Num(umax))), ast.Num(1.0)),
-            ast.CondClause(ast.Sym("t"), ast.Call("/", (u, ast.Num(umax)))),
-        ))
+        veracity = ast.Cond(
+            (
+                ast.CondClause(ast.Call("<=", (u, ast.Num(0.0))), ast.Num(0.0)),
+                ast.CondClause(ast.Call(">=", (u, ast.Num(umax))), ast.Num(1.0)),
+                ast.CondClause(ast.Sym("t"), ast.Call("/", (u, ast.Num(umax)))),
+            )
+        )
         used = free_vars(u_expr)
-        concept_elements = tuple(_prune(el, used).pattern() for el in elements if _relevant(el, used, head_ids,
-                                                                                             control))
+        concept_elements = tuple(
+            _prune(el, used).pattern() for el in elements if _relevant(el, used, head_ids, control)
+        )
         conditions = tuple(c for inst in instances for c in inst.conditions)
         concept = ast.Concept(
             head=ast.Pattern(concept_name, (ast.Slot("id", id_value),)),
@@ -388,11 +426,17 @@ class Learner:
         target_pattern = ast.Pattern(target.name, (ast.Slot("id", id_value),))
         skill = ast.Skill(
             head=ast.Head(skill_name, head_args),
-            elements=tuple(el.pattern(only_ids=True) for el in elements
-                           if _relevant(el, used, head_ids, control)),
+            elements=tuple(el.pattern(only_ids=True) for el in elements if _relevant(el, used, head_ids, control)),
             conditions=(ast.Pattern(concept_name, (ast.Slot("id", id_value),)),),
-            control=(ast.Pattern(control.entity_type, (ast.Slot("id", ast.Var(control.entity_var)),
-                                                      ast.Slot(control.attr, ast.Sym("+" if sign > 0 else "-")))),),
+            control=(
+                ast.Pattern(
+                    control.entity_type,
+                    (
+                        ast.Slot("id", ast.Var(control.entity_var)),
+                        ast.Slot(control.attr, ast.Sym("+" if sign > 0 else "-")),
+                    ),
+                ),
+            ),
             target=ast.Not(target_pattern) if goal.negated else target_pattern,
         )
         return skill, concept
@@ -453,13 +497,23 @@ def _relevant(el: _Element, used: set[str], head_ids, control: _Control) -> bool
 
 def _prune(el: _Element, used: set[str]) -> _Element:
     """Drop attribute slots the affordance does not read (ids and constants stay)."""
-    slots = {a: v for a, v in el.slots.items()
-             if a == "id" or not isinstance(v, ast.Var) or v.name in used}
+    slots = {a: v for a, v in el.slots.items() if a == "id" or not isinstance(v, ast.Var) or v.name in used}
     return _Element(el.type, slots)
 
 
-def _probes(env: dict, inputs: set[str], elements) -> list[dict]:
-    """The current state with one numeric input at a time set to 0 or negated."""
+def _changeable_vars(elements, changeable: set[tuple[str, str]]) -> set[str]:
+    """Variables holding attributes some process changes (the state can move there)."""
+    out = set()
+    for el in elements:
+        for attr, value in el.slots.items():
+            if isinstance(value, ast.Var) and (el.type, attr) in changeable:
+                out.add(value.name)
+    return out
+
+
+def _probes(env: dict, inputs: set[str]) -> list[dict]:
+    """The current state with one changeable input at a time set to 0 or negated: the
+    states the learner looks at to judge what a full effect is (docs/semantics.md)."""
     out = []
     for var in sorted(inputs):
         value = env.get(var)
@@ -468,6 +522,16 @@ def _probes(env: dict, inputs: set[str], elements) -> list[dict]:
         out.append({**env, var: 0.0})
         out.append({**env, var: -float(value)})
     return out
+
+
+def _round_down(x: float) -> float:
+    """x to six significant digits, never above x (so the affordance reaches 1 at its
+    full effect rather than stopping just short of it)."""
+    from decimal import ROUND_FLOOR, Decimal
+
+    d = Decimal(x)
+    exponent = d.adjusted() - 5
+    return float(d.quantize(Decimal(1).scaleb(exponent), rounding=ROUND_FLOOR))
 
 
 def _safe(fn, env: dict) -> float | None:
@@ -516,10 +580,10 @@ def write_learned(session, path: Path, *, force: bool = False) -> None:
         except OSError:
             head = []
         if head != [HEADER]:
-            raise PugError(Span(str(path), 1, 1),
-                           "refusing to overwrite a file that pug learn did not write (use --force)")
+            raise PugError(
+                Span(str(path), 1, 1), "refusing to overwrite a file that pug learn did not write (use --force)"
+            )
     try:
         write_atomic(path, learned_source(session, path))
     except OSError as exc:
         raise PugError(None, f"cannot write {path}: {exc.strerror or exc}") from None
-

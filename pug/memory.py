@@ -26,6 +26,7 @@ class KnowledgeBase:
     sources: dict[str, str] = field(default_factory=dict)  # file -> text, for error lines
     learned: list[ast.Concept | ast.Skill] = field(default_factory=list)  # in order learned
     version: int = 0  # bumped on every change, so compiled caches know when to refresh
+    _motive_heads: dict = field(default_factory=dict, repr=False)  # head -> motive, for duplicates
 
     def add(self, form: ast.Form) -> None:
         """Add one form; raises PugError on a duplicate definition."""
@@ -33,9 +34,10 @@ class KnowledgeBase:
         if table is None:
             return
         if isinstance(table, list):
-            previous = next((m for m in table if m.head == form.head), None)
+            previous = self._motive_heads.get(form.head)
             if previous is not None:
                 raise self._duplicate(form, previous, what, form.name)
+            self._motive_heads[form.head] = form
             table.append(form)
         else:
             if key in table:
@@ -64,8 +66,11 @@ class KnowledgeBase:
 
     def _duplicate(self, form, previous, what: str, name: str) -> PugError:
         where = str(previous.span) if previous.span else "unknown location"
-        return PugError(form.span, f"duplicate {what} '{name}' (first defined at {where})",
-                        source=self.sources.get(form.span.file) if form.span else None)
+        return PugError(
+            form.span,
+            f"duplicate {what} '{name}' (first defined at {where})",
+            source=self.sources.get(form.span.file) if form.span else None,
+        )
 
     def learn(self, form: ast.Concept | ast.Skill) -> None:
         self.add(form)

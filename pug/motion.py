@@ -22,7 +22,7 @@ from pug.beliefs import Belief, BeliefState, instantiate
 from pug.simulate import Simulator, Trajectory
 from pug.state import Goal, Intention, StateProcessor
 from pug.syntax import ast
-from pug.task import FULL, GoalNode, TaskPlanner
+from pug.task import GoalNode, TaskPlanner
 
 MAX_STEPS = 4
 PROGRESS_WEIGHT = 1.0  # weight of the goals' final veracity in a trajectory's value
@@ -46,8 +46,9 @@ def supporters(nodes: list[GoalNode]) -> dict[Intention, set[Intention]]:
 
 
 class MotionPlanner:
-    def __init__(self, processor: StateProcessor, task: TaskPlanner, threshold: float,
-                 simulator: Simulator | None = None) -> None:
+    def __init__(
+        self, processor: StateProcessor, task: TaskPlanner, threshold: float, simulator: Simulator | None = None
+    ) -> None:
         self.processor = processor
         self.task = task
         self.threshold = threshold
@@ -91,8 +92,14 @@ class MotionPlanner:
         """The last plan's maintenance intentions, while their subgoals are unmet, added to
         the task plan's current intentions (minus those the last plan had dropped)."""
         skills = self.processor.skills
-        extra = [i for i in committed if i not in base and i in self._maintaining and i.skill in skills
-                 and self._maintaining[i].veracity(state) < FULL]
+        extra = [
+            i
+            for i in committed
+            if i not in base
+            and i in self._maintaining
+            and i.skill in skills
+            and self._maintaining[i].veracity(state) < self.threshold
+        ]
         if not extra:
             return []
         dropped = set(self._last_dropped)
@@ -173,7 +180,7 @@ class MotionPlanner:
             for goal in self.maintenance_goals(belief):
                 if any(node.goal == goal for node in self.maintenance):
                     continue
-                node = self.task.expand(goal, state, FULL, 0, frozenset(), (), "motion-planning")
+                node = self.task.expand(goal, state, self.threshold, 0, frozenset(), (), "motion-planning")
                 self.maintenance.append(node)
                 group = node.executing()
                 if group:

@@ -44,28 +44,35 @@ def load_scenario(scenario_path: str | Path, kb_paths=()) -> tuple[KnowledgeBase
     own = [m for m in loader.modules if m.file == str(scenario_path)]
     scenarios = [f for m in own for f in m.forms if isinstance(f, ast.Scenario)]
     if not scenarios:
-        raise PugError(Span(str(scenario_path), 1, 1), "this file defines no (scenario ...)",
-                       source=kb.sources.get(str(scenario_path)))
+        raise PugError(
+            Span(str(scenario_path), 1, 1),
+            "this file defines no (scenario ...)",
+            source=kb.sources.get(str(scenario_path)),
+        )
     scenario = scenarios[0]
     if scenario.world not in WORLDS:
-        raise PugError(scenario.span, f"unknown world '{scenario.world}'; known: {', '.join(WORLDS)}",
-                       source=kb.sources.get(scenario.span.file) if scenario.span else None)
+        raise PugError(
+            scenario.span,
+            f"unknown world '{scenario.world}'; known: {', '.join(WORLDS)}",
+            source=kb.sources.get(scenario.span.file) if scenario.span else None,
+        )
     kb_files = [m.file for m in loader.modules if not any(isinstance(f, ast.Scenario) for f in m.forms)]
     return kb, scenario, kb_files
 
 
-def make_session(scenario_path, kb_paths=(), *, learn: bool = True, trace_stream=None,
-                 max_cycles: int | None = None, reporter=None) -> Session:
+def make_session(
+    scenario_path, kb_paths=(), *, learn: bool = True, trace_stream=None, max_cycles: int | None = None, reporter=None
+) -> Session:
     kb, scenario, kb_files = load_scenario(scenario_path, kb_paths)
     world = WORLDS[scenario.world](scenario, kb)
     learner = None
     if learn:
         from pug.learn import Learner
 
-        learner = Learner(kb, scenario=scenario.name, reporter=reporter,
-                          trace=Trace(trace_stream))
-    agent = Agent(kb, scenario, world, learner=learner, trace=Trace(trace_stream),
-                  max_cycles=max_cycles, reporter=reporter)
+        learner = Learner(kb, scenario=scenario.name, reporter=reporter, trace=Trace(trace_stream))
+    agent = Agent(
+        kb, scenario, world, learner=learner, trace=Trace(trace_stream), max_cycles=max_cycles, reporter=reporter
+    )
     return Session(kb, scenario, str(scenario_path), agent, learner, kb_files)
 
 

@@ -50,8 +50,14 @@ class Simulator:
         self.states_simulated += 1
         return self.inference.infer(apply_increments(percepts, increments))
 
-    def rollout(self, state: BeliefState, intentions: Sequence[Intention], goals: Sequence[Goal] = (),
-                threshold: float = 1.0, horizon: int | None = None) -> Trajectory:
+    def rollout(
+        self,
+        state: BeliefState,
+        intentions: Sequence[Intention],
+        goals: Sequence[Goal] = (),
+        threshold: float = 1.0,
+        horizon: int | None = None,
+    ) -> Trajectory:
         states = []
         utility = 0.0
         negatives: list[tuple[int, Belief]] = []

@@ -75,24 +75,26 @@ class Intention:
 
 
 class CControl:
+    """One controlled attribute of one `:control` pattern (a pattern may set several)."""
+
     __slots__ = ("entity", "entity_type", "attr", "sign", "expr", "max")
 
-    def __init__(self, pattern: ast.Pattern, kb: KnowledgeBase, library) -> None:
+    def __init__(self, pattern: ast.Pattern, slot: ast.Slot, kb: KnowledgeBase, library) -> None:
         self.entity_type = pattern.type
         self.entity = pattern.get("id")
-        self.attr = ""
+        self.attr = slot.attr
         self.sign = 0.0
         self.expr: Compiled | None = None
-        for slot in pattern.slots:
-            if slot.attr == "id":
-                continue
-            self.attr = slot.attr
-            if isinstance(slot.value, ast.Sym) and slot.value.name in ("+", "-"):
-                self.sign = 1.0 if slot.value.name == "+" else -1.0
-            else:
-                self.expr = compile_expr(slot.value, library)
+        if isinstance(slot.value, ast.Sym) and slot.value.name in ("+", "-"):
+            self.sign = 1.0 if slot.value.name == "+" else -1.0
+        else:
+            self.expr = compile_expr(slot.value, library)
         bound = kb.control_max(self.entity_type, self.attr)
         self.max = bound if bound is not None else float("inf")
+
+    @classmethod
+    def of(cls, pattern: ast.Pattern, kb: KnowledgeBase, library) -> list[CControl]:
+        return [cls(pattern, slot, kb, library) for slot in pattern.slots if slot.attr != "id"]
 
     def value(self, env: dict, target_veracity: float) -> float:
         if self.expr is None:
@@ -112,9 +114,10 @@ class CSkill:
         self.elements = tuple(CPattern(p) for p in skill.elements)
         self.conditions = tuple(CCondition(c, names) for c in skill.conditions)
         self.binds = tuple((b.var, compile_expr(b.expr, inference.library)) for b in skill.binds)
-        self.controls = tuple(CControl(p, kb, inference.library) for p in skill.control)
+        self.controls = tuple(c for p in skill.control for c in CControl.of(p, kb, inference.library))
         self.target = skill.target
         self.control_attrs = frozenset(c.attr for c in self.controls)
+        self.needs_condition_bindings = _condition_only_vars(skill) & _control_inputs(skill) != set()
         pattern = skill.target.pattern if isinstance(skill.target, ast.Not) else skill.target
         # matches a goal's ^id against the target's, binding the head's variables
         self.target_id = CPattern(ast.Pattern(pattern.type, tuple(s for s in pattern.slots if s.attr == "id")))
@@ -147,10 +150,45 @@ class CSkill:
         return best
 
     def control_values(self, intention: Intention, state: BeliefState) -> Iterable[tuple[object, str, float]]:
-        env = bind_all(self.binds, intention.bindings())
+        env = intention.bindings()
+        if self.needs_condition_bindings:
+            # variables bound only by :conditions (the best-matching derivation)
+            best = max(match_conditions(self.conditions, state, env), key=lambda m: m[1], default=None)
+            if best is not None:
+                env = best[0]
+        env = bind_all(self.binds, env)
         v = intention.target.veracity(state)
         for c in self.controls:
             yield instantiate(c.entity, env), c.attr, c.value(env, v)
+
+
+def _condition_only_vars(skill: ast.Skill) -> set[str]:
+    from pug.algebra import pattern_vars
+
+    bound = set()
+    for p in skill.elements:
+        bound |= set(pattern_vars(p))
+    target = skill.target.pattern if isinstance(skill.target, ast.Not) else skill.target
+    if target is not None:
+        bound |= set(pattern_vars(target))
+    by_conditions = set()
+    for c in skill.conditions:
+        if not isinstance(c, ast.Not):
+            by_conditions |= set(pattern_vars(c))
+    return by_conditions - bound
+
+
+def _control_inputs(skill: ast.Skill) -> set[str]:
+    from pug.algebra import id_vars
+    from pug.expr import free_vars
+
+    out = set()
+    for b in skill.binds:
+        out |= free_vars(b.expr)
+    for p in skill.control:
+        for slot in p.slots:
+            out |= set(id_vars(slot.value)) if slot.attr == "id" else free_vars(slot.value)
+    return out
 
 
 class CProcess:
@@ -162,7 +200,9 @@ class CProcess:
         self.binds = tuple((b.var, compile_expr(b.expr, inference.library)) for b in process.binds)
         self.changes = tuple(
             (p.get("id"), slot.attr, compile_expr(slot.value, inference.library))
-            for p in process.changes for slot in p.slots if slot.attr != "id"
+            for p in process.changes
+            for slot in p.slots
+            if slot.attr != "id"
         )
         self.fast = None if process.conditions else compile_process(process, inference.library, names)
 

@@ -71,9 +71,16 @@ FailureHook = Callable[[Goal, str], None]
 
 
 class TaskPlanner:
-    def __init__(self, processor: StateProcessor, *, on_failure: FailureHook | None = None,
-                 learner: LearnHook | None = None) -> None:
+    def __init__(
+        self,
+        processor: StateProcessor,
+        *,
+        on_failure: FailureHook | None = None,
+        learner: LearnHook | None = None,
+        threshold: float = FULL,
+    ) -> None:
         self.processor = processor
+        self.threshold = threshold  # subgoals count as achieved here too
         self.on_failure = on_failure
         self.learner = learner
         self.learned = False  # set when the learner added knowledge during a pass
@@ -82,17 +89,16 @@ class TaskPlanner:
         self.learned = False
         return [self.expand(g, state, threshold, 0, frozenset(), (), "task-planning") for g in goals]
 
-    def expand(self, goal: Goal, state: BeliefState, threshold: float, depth: int,
-               used: frozenset, path: tuple, where: str) -> GoalNode:
+    def expand(
+        self, goal: Goal, state: BeliefState, threshold: float, depth: int, used: frozenset, path: tuple, where: str
+    ) -> GoalNode:
         v = goal.veracity(state)
         node = GoalNode(goal, v)
         if v >= threshold or goal in path or depth > MAX_DEPTH:
             return node
         candidates = self.retrieve(goal, state, used)
         if not candidates:
-            node.retrieval_failed = True
-            if self.on_failure is not None:
-                self.on_failure(goal, where)
+            self._fail(node, goal, where)
             if self.learner is not None and self.learner(goal, state, used, where):
                 self.learned = True
             return node
@@ -102,11 +108,19 @@ class TaskPlanner:
         if runnable:
             for a, i in runnable:
                 opt = IntentionNode(i, a, True)
-                if a < FULL:
+                if a < self.threshold:
                     opt.subgoals = self.subgoals(i, state, depth, used, path, where)
                 node.options.append(opt)
             return node
-        # principle 1: no skill can act yet; pursue the conditions of the first that can be helped
+        # No retrieved skill can act here (e.g. a right turn for an object on the left).
+        # A skill that could act now beats pursuing another's conditions, so ask the
+        # learner first: a retrieval failure too (§4.4's "analogous skill with -").
+        if self.learner is not None:
+            self._fail(node, goal, where)
+            if self.learner(goal, state, used, where):
+                self.learned = True
+                return node
+        # principle 1: pursue the conditions of the first skill that can be helped
         fallback = None
         for a, i in scored:
             opt = IntentionNode(i, a, False, self.subgoals(i, state, depth, used, path, where))
@@ -114,19 +128,22 @@ class TaskPlanner:
                 node.options.append(opt)
                 return node
             fallback = fallback or opt
-        # the skills we have cannot help here (e.g. a right turn for an object on the
-        # left): a retrieval failure too, so the learner may add one that can (§4.4)
-        node.retrieval_failed = True
-        if self.on_failure is not None:
-            self.on_failure(goal, where)
-        if self.learner is not None and self.learner(goal, state, used, where):
-            self.learned = True
+        if self.learned:
+            return node  # a subgoal just learned something: plan again before judging
+        if self.learner is None:
+            self._fail(node, goal, where)
         if fallback is not None:
             node.options.append(fallback)
         return node
 
-    def subgoals(self, intention: Intention, state: BeliefState, depth: int, used: frozenset,
-                 path: tuple, where: str) -> list[GoalNode]:
+    def _fail(self, node: GoalNode, goal: Goal, where: str) -> None:
+        node.retrieval_failed = True
+        if self.on_failure is not None:
+            self.on_failure(goal, where)
+
+    def subgoals(
+        self, intention: Intention, state: BeliefState, depth: int, used: frozenset, path: tuple, where: str
+    ) -> list[GoalNode]:
         cskill = self.processor.skills[intention.skill]
         env = intention.bindings()
         used = used | cskill.control_attrs
@@ -137,8 +154,8 @@ class TaskPlanner:
             if not cond.is_concept:
                 continue
             sub = goal_of(cond.condition, env)
-            if sub.veracity(state) < FULL:
-                out.append(self.expand(sub, state, FULL, depth + 1, used, path, where))
+            if sub.veracity(state) < self.threshold:
+                out.append(self.expand(sub, state, self.threshold, depth + 1, used, path, where))
         return out
 
     def retrieve(self, goal: Goal, state: BeliefState, used: frozenset) -> list[Intention]:

@@ -36,12 +36,17 @@ def layout(seed: int) -> str:
             continue
         obstacles.append((ox, oy, r))
     entities = [f"(robot ^id R1 ^x {rx:.3f} ^y {ry:.3f} ^heading {heading:.2f} ^radius 0.15 ^fuel 50.0)"]
-    entities += [f"(object ^id B{i + 1} ^type obstacle ^x {x:.3f} ^y {y:.3f} ^radius {r:.3f})"
-                 for i, (x, y, r) in enumerate(obstacles)]
+    entities += [
+        f"(object ^id B{i + 1} ^type obstacle ^x {x:.3f} ^y {y:.3f} ^radius {r:.3f})"
+        for i, (x, y, r) in enumerate(obstacles)
+    ]
     entities.append(f"(object ^id T ^type target ^x {tx:.3f} ^y {ty:.3f} ^radius 0.4)")
     rover = bundled("kb/rover.pug")
-    return (f'(include "{rover}")\n\n(scenario layout-{seed}\n  :world rover2d\n  :entities ('
-            + "\n             ".join(entities) + ")\n  :goals ((robot-at ^id (R1 T)))\n  :max-cycles 1500)\n")
+    return (
+        f'(include "{rover}")\n\n(scenario layout-{seed}\n  :world rover2d\n  :entities ('
+        + "\n             ".join(entities)
+        + ")\n  :goals ((robot-at ^id (R1 T)))\n  :max-cycles 1500)\n"
+    )
 
 
 def write_layout(seed: int, folder: Path) -> Path:
@@ -61,7 +66,7 @@ def min_clearance(trace_path: Path) -> float:
             continue
         ents = record["entities"]
         robot = ents["R1"]
-        for ident, e in ents.items():
+        for e in ents.values():
             if e.get("type") == "obstacle":
                 d = math.hypot(robot["x"] - e["x"], robot["y"] - e["y"])
                 gap = min(gap, d - robot["radius"] - e["radius"])

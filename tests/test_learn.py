@@ -10,8 +10,8 @@ import pytest
 from click.testing import CliRunner
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from layouts import min_clearance, write_layout
+
 from pug import algebra
 from pug.cli import main
 from pug.expr import compile_expr
@@ -67,8 +67,12 @@ def test_approach_as_in_section_5_2(tmp_path):
     assert first["cycle"] == 0 and "affordance 1.000" in first["reason"]
     ys = {round(c["entities"]["R1"]["y"], 9) for c in cycles(records)}
     assert ys == {5.0}  # straight to the target (Figure 1 (a))
-    assert records[0] == {"type": "retrieval-failure", "cycle": 0, "goal": "(robot-at ^id (R1 O1))",
-                          "where": "task-planning"}
+    assert records[0] == {
+        "type": "retrieval-failure",
+        "cycle": 0,
+        "goal": "(robot-at ^id (R1 O1))",
+        "where": "task-planning",
+    }
 
 
 def test_turn_and_approach_as_in_section_5_3(tmp_path):
@@ -107,8 +111,9 @@ def test_avoid_obstacles_as_in_section_5_4(tmp_path):
     events = {r["name"]: r for r in learned(records, "skill")}
     assert events[first_avoid.name]["goal"] == "(not (in-collision-cone ^id (R1 O1)))"
     assert events[first_avoid.name]["where"] == "motion-planning"
-    supporting = [s for s in skills if not isinstance(s.target, ast.Not)
-                  and s.target.type == first_avoid.conditions[0].type]
+    supporting = [
+        s for s in skills if not isinstance(s.target, ast.Not) and s.target.type == first_avoid.conditions[0].type
+    ]
     assert supporting and control_of(supporting[0])[0] == "move-rate"
     trace = tmp_path / "trace.jsonl"
     assert min_clearance(trace) > 0.0
@@ -176,8 +181,9 @@ def test_a_target_on_the_left_adds_only_a_left_turn(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     runner = CliRunner()
     assert runner.invoke(main, ["learn", str(SCENARIOS / "turn-and-approach.pug"), "-o", "R.pug", "-q"]).exit_code == 0
-    r = runner.invoke(main, ["learn", str(_mirrored(tmp_path)), "--kb", "R.pug", "-o", "L.pug", "-q",
-                             "--trace", "t.jsonl"])
+    r = runner.invoke(
+        main, ["learn", str(_mirrored(tmp_path)), "--kb", "R.pug", "-o", "L.pug", "-q", "--trace", "t.jsonl"]
+    )
     assert r.exit_code == 0, r.output
     recs = [json.loads(line) for line in Path("t.jsonl").read_text().splitlines()]
     new = learned(recs)
@@ -232,17 +238,18 @@ def test_no_process_for_the_goal_fails_clearly(tmp_path):
     assert recs[-1]["type"] == "summary" and recs[-1]["cycles"] < 50
 
 
-def test_recursion_is_bounded_when_the_affordance_cannot_be_raised(tmp_path):
-    """The door without a handle: push is learned, its affordance is 0 and nothing changes
-    the latch; learning stops with a message instead of looping."""
+def test_a_door_without_a_handle_fails_clearly_and_stops(tmp_path):
+    """The door without a way to release its latch: nothing can ever change the latch, so
+    pushing can never help; learning says so and the run stops instead of looping."""
     kb = tmp_path / "door.pug"
     text = bundled("kb/door.pug").read_text()
-    kb.write_text(text[: text.index(";; Twisting")] + text[text.index("(motive"):])
+    kb.write_text(text[: text.index(";; Twisting")] + text[text.index("(motive") :])
     scenario = tmp_path / "s.pug"
     scenario.write_text((SCENARIOS / "door.pug").read_text().replace("../kb/door.pug", kb.name))
     r = CliRunner().invoke(main, ["run", str(scenario)])
     assert r.exit_code == 1
-    assert "no process changes ^latch of door" in r.output
+    assert "cannot learn: (door-open ^id D1): no control can raise 'door-open' here" in r.output
+    assert "^push: neither sign raises it" in r.output
 
 
 # ---------------------------------------------------------------- other domains, only .pug
@@ -329,8 +336,9 @@ def test_learned_affordances_are_sound(learned_rover, distance, angle):
                 continue
             a = cskill.affordance(intention, state)
             after_state = sim.step(state, [intention])
-            gain = _graded(session, target.predicate, after_state, target.id) - \
-                _graded(session, target.predicate, state, target.id)
+            gain = _graded(session, target.predicate, after_state, target.id) - _graded(
+                session, target.predicate, state, target.id
+            )
             if a > 0.0:
                 assert gain > 0.0, (name, distance, angle, a, gain)
             else:

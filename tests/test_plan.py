@@ -7,8 +7,8 @@ import math
 from pathlib import Path
 
 import pytest
-
 from layouts import min_clearance, write_layout
+
 from pug.motion import MotionPlanner
 from pug.session import bundled, make_session
 from pug.simulate import Simulator
@@ -142,8 +142,12 @@ def test_retrieval_failures_are_events_with_where(tmp_path):
     _s, result, trace = _run(SCENARIOS / "avoid-obstacles.pug", learn=False, tmp_path=tmp_path)
     records = [json.loads(line) for line in trace.read_text().splitlines()]
     failures = [r for r in records if r["type"] == "retrieval-failure"]
-    assert failures and failures[0] == {"type": "retrieval-failure", "cycle": 0,
-                                         "goal": "(robot-at ^id (R1 O4))", "where": "task-planning"}
+    assert failures and failures[0] == {
+        "type": "retrieval-failure",
+        "cycle": 0,
+        "goal": "(robot-at ^id (R1 O4))",
+        "where": "task-planning",
+    }
     assert not result.achieved
 
 

@@ -297,3 +297,30 @@ def test_every_bundled_veracity_lies_in_0_1(path):
 
     check()
     assert seen == set(kb.concepts)  # every concept was exercised
+
+
+def test_a_control_pattern_may_set_two_attributes_and_use_condition_bindings():
+    """(robot ^id ?r ^move-rate + ^turn-rate ?k): both attributes are set, and ?k, bound
+    only by the skill's :conditions, is available to the control expression."""
+    from pug.beliefs import Inference
+    from pug.memory import KnowledgeBase
+    from pug.state import Goal, StateProcessor
+    from pug.syntax.loader import parse_text
+
+    kb = KnowledgeBase()
+    for form in parse_text(
+        """
+(control robot ^move-rate :max 0.1)
+(control robot ^turn-rate :max 5.0)
+(concept (near ^id ?r) :elements ((robot ^id ?r ^gap ?g)) :veracity (- 1.0 ?g))
+(concept (gain ^id ?r ^k ?k) :elements ((robot ^id ?r ^k ?k)) :veracity 1.0)
+(skill (both ?r) :elements ((robot ^id ?r)) :conditions ((gain ^id ?r ^k ?k))
+  :control ((robot ^id ?r ^move-rate + ^turn-rate (* ?k $MISMATCH))) :target (near ^id ?r))
+"""
+    ).forms:
+        kb.add(form)
+    processor = StateProcessor(kb, Inference(kb))
+    state = processor.inference.infer({"robot": [{"id": "R1", "gap": 0.5, "k": 4.0}]})
+    [intention] = processor.skills["both"].instances(state, Goal("near", "R1"))
+    controls = processor.controls([intention], state)
+    assert controls == {("R1", "move-rate"): 0.1 * 0.5, ("R1", "turn-rate"): 4.0 * 0.5}

@@ -223,6 +223,7 @@ class Scenario:
     max_cycles: int | None = None
     threshold: float | None = None  # goal veracity that counts as achieved
     span: Span | None = _span()
+    world_span: Span | None = _span()  # where the :world value is written
 
 
 Form = Include | Function | Control | Concept | Skill | Process | Motive | Scenario

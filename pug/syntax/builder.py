@@ -7,6 +7,8 @@ skipped and the rest still checked, so `pug check` reports all of them in one ru
 
 from __future__ import annotations
 
+import re
+
 from pug.errors import PugError, Span, did_you_mean
 from pug.syntax import ast
 from pug.syntax.sexpr import Atom, SExpr, SList
@@ -27,6 +29,9 @@ class Builder:
         self.file = file
         self.source = source
         self.errors: list[PugError] = []
+        # (kind, name) of forms dropped because of an error, so that the checker does not
+        # also report their names as undefined where they are used
+        self.broken: set[tuple[str, str]] = set()
 
     # ------------------------------------------------------------ helpers
     def fail(self, node: SExpr | Span | None, message: str) -> None:
@@ -49,12 +54,20 @@ class Builder:
         key = node.items[0]
         if not (isinstance(key, Atom) and key.kind == "symbol" and key.text in ast.FORM_KEYWORDS):
             text = key.text if isinstance(key, Atom) else "(...)"
-            self.fail(key, f"unknown form '{text}'{did_you_mean(text, ast.FORM_KEYWORDS)}; "
-                      f"expected one of {', '.join(ast.FORM_KEYWORDS)}")
+            self.fail(
+                key,
+                f"unknown form '{text}'{did_you_mean(text, ast.FORM_KEYWORDS)}; "
+                f"expected one of {', '.join(ast.FORM_KEYWORDS)}",
+            )
             return None
         count = len(self.errors)
         built = getattr(self, "form_" + key.text)(node)
-        return built if len(self.errors) == count else None
+        if len(self.errors) == count:
+            return built
+        name = form_name(node)
+        if name is not None:
+            self.broken.add(name)
+        return None
 
     def fields(self, node: SList, kind: str, start: int) -> dict[str, SExpr] | None:
         """Read ``:field value`` pairs from node.items[start:]."""
@@ -193,8 +206,11 @@ class Builder:
             if not _is(t, "symbol"):
                 self.fail(t, "motive :type must be achievement or maintenance")
             elif t.text not in ("achievement", "maintenance"):
-                self.fail(t, f"motive :type must be achievement or maintenance, not '{t.text}'"
-                          f"{did_you_mean(t.text, ('achievement', 'maintenance'))}")
+                self.fail(
+                    t,
+                    f"motive :type must be achievement or maintenance, not '{t.text}'"
+                    f"{did_you_mean(t.text, ('achievement', 'maintenance'))}",
+                )
             else:
                 kind = t.text
         return ast.Motive(
@@ -224,7 +240,10 @@ class Builder:
         for entity in entities:
             for slot in entity.slots:
                 if not _constant(slot.value):
-                    self.fail(slot.span, f"entity attribute ^{slot.attr} must be a constant, not an expression")
+                    self.fail(
+                        slot.span,
+                        f"entity attribute ^{slot.attr} must be a constant: a number, a symbol, a string or a tuple of them",
+                    )
         max_cycles = None
         if ":max-cycles" in fields:
             n = self.number(fields[":max-cycles"])
@@ -240,6 +259,7 @@ class Builder:
         return ast.Scenario(
             name=node.items[1].text,
             world=world,
+            world_span=fields[":world"].span if ":world" in fields else None,
             entities=entities,
             goals=self.conditions(fields.get(":goals")),
             max_cycles=max_cycles,
@@ -414,9 +434,35 @@ def _number_value(text: str) -> float | int:
     return int(text)
 
 
+_ESCAPES = {"n": "\n", "t": "\t"}
+
+
 def _string_value(atom: Atom) -> str:
+    """The text of a string literal: backslash escapes the next character (\\n and \\t
+    are a newline and a tab)."""
     body = atom.text[1:-1]
-    return body.replace('\\"', '"').replace("\\\\", "\\")
+    if "\\" not in body:
+        return body
+    return re.sub(r"\\(.)", lambda m: _ESCAPES.get(m.group(1), m.group(1)), body)
+
+
+def form_name(node: SExpr) -> tuple[str, str] | None:
+    """(kind, name) of a top-level form, as far as it can be read: what the form would
+    define. Controls are named "TYPE ^attr"."""
+    if not isinstance(node, SList) or len(node.items) < 2 or not _is(node.items[0], "symbol"):
+        return None
+    kind, second = node.items[0].text, node.items[1]
+    if kind in ("concept", "skill", "process", "motive"):
+        if isinstance(second, SList) and second.items and _is(second.items[0], "symbol"):
+            return kind, second.items[0].text
+        return None
+    if kind == "control":
+        if _is(second, "symbol") and len(node.items) > 2 and _is(node.items[2], "attribute"):
+            return kind, f"{second.text} {node.items[2].text}"
+        return None
+    if kind in ("function", "scenario") and _is(second, "symbol"):
+        return kind, second.text
+    return None
 
 
 def build(items: tuple[SExpr, ...], file: str, source: str | None = None) -> tuple[ast.Module, list[PugError]]:

@@ -42,6 +42,12 @@ def number_text(value: float | int) -> str:
     return text
 
 
+def string_text(value: str) -> str:
+    """A string literal: backslash and quote escaped, newline and tab as \\n and \\t."""
+    body = value.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n").replace("\t", "\\t")
+    return '"' + body + '"'
+
+
 def _expr(e: ast.Expr | ast.Tuple) -> SExpr:
     match e:
         case ast.Num(value=v):
@@ -51,7 +57,7 @@ def _expr(e: ast.Expr | ast.Tuple) -> SExpr:
         case ast.Sym(name=n):
             return _sym(n)
         case ast.Str(value=v):
-            return Atom("string", '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"')
+            return Atom("string", string_text(v))
         case ast.Call(op=op, args=args):
             return SList((_sym(op), *(_expr(a) for a in args)))
         case ast.Cond(clauses=clauses):
@@ -98,11 +104,19 @@ def to_sexpr(form: ast.Form) -> SList:
         case ast.Include(path=path):
             return SList((_sym("include"), _expr(ast.Str(path))))
         case ast.Function(name=name, params=params, body=body):
-            return SList((_sym("function"), _sym(name), SList(tuple(Atom("variable", "?" + p) for p in params)),
-                          _expr(body)))
+            return SList(
+                (_sym("function"), _sym(name), SList(tuple(Atom("variable", "?" + p) for p in params)), _expr(body))
+            )
         case ast.Control(entity=entity, attr=attr, max=bound):
-            return SList((_sym("control"), _sym(entity), Atom("attribute", "^" + attr), _kw(":max"),
-                          Atom("number", number_text(bound))))
+            return SList(
+                (
+                    _sym("control"),
+                    _sym(entity),
+                    Atom("attribute", "^" + attr),
+                    _kw(":max"),
+                    Atom("number", number_text(bound)),
+                )
+            )
         case ast.Concept():
             head: SExpr = _pattern(form.head)
             add_common(form)
@@ -190,6 +204,7 @@ class _Out:
         self.lines: list[str] = []
         self.cur = ""
         self.pending: list[str] = []
+        self.last_commented = False  # the last line ended in a comment
 
     @property
     def col(self) -> int:
@@ -202,11 +217,17 @@ class _Out:
         self.pending.append(comment)
 
     def newline(self, indent: int) -> None:
+        """End the line. The first trailing comment waiting ends it; any more go on
+        lines of their own (two comments on one line would read back as one)."""
         line = self.cur.rstrip()
+        extra: list[str] = []
+        self.last_commented = bool(self.pending)
         if self.pending:
-            line += "  " + " ".join(self.pending)
+            line += "  " + self.pending[0]
+            extra = self.pending[1:]
             self.pending = []
         self.lines.append(line)
+        self.lines.extend(" " * indent + c for c in extra)
         self.cur = " " * indent
 
     def finish(self) -> str:
@@ -219,6 +240,7 @@ class _Layout:
     def __init__(self, comments: tuple[Comment, ...]) -> None:
         self.comments = sorted(comments, key=lambda c: (c.line, c.column))
         self.keys = [(c.line, c.column) for c in self.comments]
+        self._block_cache: dict[int, bool] = {}
 
     # comments strictly inside the span of `node`
     def _inside(self, node: SExpr) -> list[Comment]:
@@ -245,43 +267,78 @@ class _Layout:
                     index = i + 1
             if inside_child:
                 continue
-            trailing = index > 0 and node.items[index - 1].span is not None and \
-                node.items[index - 1].span.end_line == c.line
+            trailing = (
+                index > 0 and node.items[index - 1].span is not None and node.items[index - 1].span.end_line == c.line
+            )
             out.append((index, trailing, c))
         return out
 
     def _fits(self, node: SExpr, col: int) -> bool:
-        return col + len(_flat(node)) <= WIDTH and not (isinstance(node, SList) and self._inside(node))
+        """Whether `node` can be written on one line from column `col`: short enough,
+        and holding no comment that must stay inside it."""
+        return col + len(_flat(node)) <= WIDTH and not self._blocking(node)
+
+    def _blocking(self, node: SExpr) -> bool:
+        """Whether a comment inside `node` forces it onto several lines. A comment after
+        a list's last item, on that item's line, does not: written flat, the list ends
+        the line and the comment follows it (where a second run finds it too)."""
+        if not isinstance(node, SList) or not self._inside(node):
+            return False
+        key = id(node)
+        if key not in self._block_cache:
+            last = len(node.items)
+            self._block_cache[key] = any(not (i == last and t) for i, t, _c in self._own(node)) or any(
+                self._blocking(child) for child in node.items
+            )
+        return self._block_cache[key]
 
     def module(self, items: tuple[SExpr, ...]) -> str:
-        out = _Out()
-        pos_items = sorted(
-            [(_start(i), "form", i) for i in items] + [((c.line, c.column), "comment", c) for c in self.comments
-                                                      if not any(_start(i) < (c.line, c.column) < _end(i)
-                                                                 for i in items)],
-            key=lambda t: t[0],
-        )
-        prev_end_line = None
-        prev_kind = None
-        for pos, kind, obj in pos_items:
+        """A whole file: forms and the comments between them. Forms are separated by a
+        blank line, except one-line forms (e.g. control declarations) that were on
+        adjacent lines; other blank lines are kept as one."""
+        starts = [_start(i) for i in items]  # items are in source order
+        ends = [_end(i) for i in items]
+
+        def between_forms(pos: tuple[int, int]) -> bool:
+            k = bisect.bisect_left(starts, pos) - 1  # the last form starting before pos
+            return k < 0 or not pos < ends[k]
+
+        entries = [(start, 0, item) for start, item in zip(starts, items, strict=True)]
+        entries += [((c.line, c.column), 1, c) for c in self.comments if between_forms((c.line, c.column))]
+        entries.sort(key=lambda t: (t[0], t[1]))
+        lines: list[str] = []
+        prev_end_line: int | None = None
+        prev_one_line = False  # the previous entry was a form printed on one line
+        prev_form = False
+        prev_commented = False  # the last line written ends in a comment
+        for pos, is_comment, obj in entries:
             line = pos[0]
-            if kind == "comment" and prev_end_line == line:
-                out.lines[-1] += "  " + obj.text  # trailing comment of a top-level form
+            if is_comment and prev_end_line == line and lines:
+                if prev_commented:  # the form's last line has a comment already
+                    lines.append(obj.text)
+                else:
+                    lines[-1] += "  " + obj.text  # trailing comment of a top-level form
+                    prev_commented = True
                 continue
+            if is_comment:
+                if prev_end_line is not None and line - prev_end_line > 1:
+                    lines.append("")
+                lines.append(obj.text)
+                prev_end_line, prev_form, prev_one_line, prev_commented = line, False, False, True
+                continue
+            out = _Out()
+            self._node(obj, out, 0, top=True)
+            text = out.finish().split("\n")
             if prev_end_line is not None:
                 gap = line - prev_end_line > 1
-                if gap or (prev_kind == "form" and kind == "form"):
-                    out.lines.append("")
-            if kind == "comment":
-                out.lines.append(obj.text)
-                prev_end_line = line
-            else:
-                self._node(obj, out, 0, top=True)
-                out.newline(0)
-                prev_end_line = obj.span.end_line if obj.span else line
-            prev_kind = kind
-        text = "\n".join(out.lines).rstrip("\n")
-        return text + "\n" if text else ""
+                together = prev_form and prev_one_line and len(text) == 1
+                if gap or (prev_form and not together):
+                    lines.append("")
+            lines.extend(text)
+            prev_end_line = obj.span.end_line if obj.span else line
+            prev_form, prev_one_line, prev_commented = True, len(text) == 1, out.last_commented
+        result = "\n".join(lines).rstrip("\n")
+        return result + "\n" if result else ""
 
     def top(self, node: SList) -> str:
         out = _Out()
@@ -292,38 +349,35 @@ class _Layout:
         if isinstance(node, Atom):
             out.write(node.text)
             return
-        if not top and self._fits(node, out.col):
+        fits = self._fits(node, out.col)
+        items = node.items
+        is_form = top and items and isinstance(items[0], Atom) and items[0].text in ast.FORM_KEYWORDS
+        if fits and (not top or _flat_form(node) or not (is_form and self._has_fields(node))):
             out.write(_flat(node))
-            for c in self._inside(node):  # cannot happen (fits excludes comments); kept safe
+            for c in self._inside(node):  # comments after the last item: end of the line
                 out.trailing(c.text)
             return
         own = self._own(node)
-        items = node.items
-        if top and self._fits(node, out.col) and not own and _flat_form(node):
-            out.write(_flat(node))
-            return
-        if top and items and isinstance(items[0], Atom) and items[0].text in ast.FORM_KEYWORDS and \
-                self._has_fields(node):
+        if is_form and self._has_fields(node):
             self._form(node, own, out)
-            return
-        if top and self._fits(node, out.col) and not own:
-            out.write(_flat(node))
             return
         self._broken(node, own, out)
 
     @staticmethod
     def _has_fields(node: SList) -> bool:
-        return any(isinstance(i, Atom) and i.kind == "keyword" for i in node.items) or \
-            (isinstance(node.items[0], Atom) and node.items[0].text == "function")
+        return any(isinstance(i, Atom) and i.kind == "keyword" for i in node.items) or (
+            isinstance(node.items[0], Atom) and node.items[0].text == "function"
+        )
 
     def _sep(self, own, index: int, out: _Out, indent: int, same_line: bool) -> None:
         """Separate item `index` from the one before: a space, or a line break (forced
-        when a comment sits between them). Trailing comments end the previous line."""
+        when a comment sits between them, or one waits for the end of the line).
+        Trailing comments end the previous line."""
         trailing = [c for i, t, c in own if i == index and t]
         leading = [c for i, t, c in own if i == index and not t]
         for c in trailing:
             out.trailing(c.text)
-        if same_line and not trailing and not leading:
+        if same_line and not out.pending and not leading:
             if out.cur and not out.cur.endswith(("(", " ")):
                 out.write(" ")
             return
@@ -336,17 +390,19 @@ class _Layout:
     def _close(self, own, node: SList, out: _Out, indent: int) -> None:
         """The closing paren; comments after the last item end the line after it."""
         leading = [c for i, t, c in own if i == len(node.items) and not t]
-        if leading:
+        if leading:  # the comments go on their own lines, trailing ones before them
             self._sep(own, len(node.items), out, indent, False)
         out.write(")")
-        for i, t, c in own:
-            if i == len(node.items) and t:
-                out.trailing(c.text)
+        if not leading:
+            for i, t, c in own:
+                if i == len(node.items) and t:
+                    out.trailing(c.text)
 
     def _form(self, node: SList, own, out: _Out) -> None:
         """``(keyword head`` then one ``:field value`` a line, or a function's body."""
         items = node.items
         out.write("(")
+        self._sep(own, 0, out, 1, True)
         self._node(items[0], out, 1)
         # the head (and, for functions, the parameter list) stay on the first line
         first_line_items = 3 if items[0].text in ("function", "control") else 2
@@ -388,8 +444,7 @@ class _Layout:
                 self._sep(own, k, out, align, first)
                 first = False
                 self._node(items[k], out, align)
-                if pattern and isinstance(items[k], Atom) and items[k].kind == "attribute" \
-                        and k + 1 < len(items):
+                if pattern and isinstance(items[k], Atom) and items[k].kind == "attribute" and k + 1 < len(items):
                     self._sep(own, k + 1, out, out.col + 1, True)
                     self._node(items[k + 1], out, out.col)
                     k += 2
