@@ -64,6 +64,7 @@ class Agent:
         self.goals: list[Goal] = [goal_of(g) for g in scenario.goals]
         self.reporter = reporter
         self.cycle = 0
+        self.observers: list = []  # callables given the cycle number at each perception
         self._failing_now: set = set()
         self._failing_before: set = set()
         self._compile()
@@ -108,6 +109,8 @@ class Agent:
         state = None
         for cycle in range(self.max_cycles + 1):
             self.cycle = cycle
+            for observe in self.observers:
+                observe(cycle)
             percepts = self.world.perceive()
             state = self.inference.infer(percepts)
             if self._achieved(state):

@@ -34,6 +34,7 @@ from pug.memory import KnowledgeBase
 from pug.syntax import ast
 from pug.syntax.loader import Loader
 
+RANDOM_OPS = {"uniform": (2, 2), "integer": (2, 2), "choice": (1, None)}  # families only
 KNOWN_WORLDS = ("rover2d", "process")
 MISMATCH = "$MISMATCH"
 RESERVED = frozenset(PRIMITIVES) | {"cond"}  # operator names a `function` may not take
@@ -242,6 +243,7 @@ class Checker:
                 *kb.processes.values(),
                 *kb.motives,
                 *kb.scenarios.values(),
+                *kb.families.values(),
             ]
         else:
             forms = [f for m in modules for f in m.forms]
@@ -263,6 +265,9 @@ class Checker:
             elif isinstance(form, ast.Scenario):
                 for p in form.entities:
                     self.declared_types.setdefault(p.type, p.span)
+            elif isinstance(form, ast.Family):
+                for p in (*form.entities, *(r.entity for r in form.repeats)):
+                    self.declared_types.setdefault(p.type, p.span)
             elif isinstance(form, ast.Control):
                 self.declared_types.setdefault(form.entity, form.span)
         for name, span in self.declared_types.items():
@@ -271,6 +276,7 @@ class Checker:
         for entity, attr in kb.controls:
             self.declared.setdefault(entity, []).append(attr)
         self._operators = sorted(set(PRIMITIVES) | set(self.functions))
+        self._random_ok = False  # (uniform ...) and friends, inside families only
 
     # ------------------------------------------------------------ reporting
     def error(self, span: Span | None, message: str) -> None:
@@ -297,6 +303,8 @@ class Checker:
                     self.check_motive(form)
                 case ast.Scenario():
                     self.check_scenario(form)
+                case ast.Family():
+                    self.check_family(form)
         self.check_recursive_functions()
         self.check_concept_cycles()
         return self.errors
@@ -335,6 +343,11 @@ class Checker:
 
     def call(self, call: ast.Call) -> None:
         span = call.op_span or call.span
+        if self._random_ok and call.op in RANDOM_OPS:
+            lo, hi = RANDOM_OPS[call.op]
+            if len(call.args) < lo or (hi is not None and len(call.args) > hi):
+                self.error(span, f"({call.op} ...) takes {lo if hi == lo else f'at least {lo}'} arguments")
+            return
         if call.op in PRIMITIVES:
             lo, hi = PRIMITIVES[call.op]
             n = len(call.args)
@@ -583,6 +596,31 @@ class Checker:
                     if isinstance(item, ast.Sym) and item.name not in ids:
                         hint = did_you_mean(item.name, [str(i) for i in ids])
                         self.error(item.span, f"goal names '{item.name}', which no entity in :entities has{hint}")
+
+    def check_family(self, f: ast.Family) -> None:
+        """A family: draws in order, entity values over draws, known world and goals."""
+        if f.world not in KNOWN_WORLDS:
+            hint = did_you_mean(f.world, KNOWN_WORLDS)
+            self.error(f.span, f"unknown world '{f.world}': :world is {' or '.join(KNOWN_WORLDS)}{hint}")
+        self._random_ok = True
+        try:
+            bound: set[str] = set()
+            self.binds(f.draws, bound)
+            for entity in f.entities:
+                for slot in entity.slots:
+                    self.value(slot.value, bound, "an entity of this family")
+            for rep in f.repeats:
+                self.expr(rep.count, bound, "a :repeat count")
+                inner = bound | {"i"}
+                self.binds(rep.draws, inner)
+                for slot in rep.entity.slots:
+                    self.value(slot.value, inner, "a repeated entity")
+            for test in f.require:
+                self.expr(test, bound, ":require")
+        finally:
+            self._random_ok = False
+        for goal in f.goals:
+            self.predicate(_condition_pattern(goal), "a family goal", allow_entities=False)
 
     # ------------------------------------------------------------ whole knowledge base
     def check_recursive_functions(self) -> None:

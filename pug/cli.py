@@ -156,5 +156,54 @@ def fmt(files, check_only) -> None:
         sys.exit(EXIT_NOT_ACHIEVED)
 
 
+@main.command()
+@click.argument("family", type=click.Path())
+@click.option("--n", "count", type=click.IntRange(min=1), default=100, show_default=True, help="Instances to run.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Instance k uses seed SEED + k.")
+@click.option("--workers", type=click.IntRange(min=1), default=None, help="Local processes [default: all cores].")
+@click.option("--scheduler", help="Run on a dask.distributed cluster at this address.")
+@click.option("-o", "--output", type=click.Path(file_okay=False), help="Write results and failing instances here.")
+@click.option("--kb", "kb_paths", multiple=True, type=click.Path(), help="Extra knowledge (repeatable).")
+@click.option("--no-learn", is_flag=True, help="Do not learn (use the knowledge as given).")
+@click.option("--max-cycles", type=click.IntRange(min=1), help="Cycle limit per instance.")
+@click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
+@user_errors
+def sweep(family, count, seed, workers, scheduler, output, kb_paths, no_learn, max_cycles, quiet) -> None:
+    """Run N instances of FAMILY, each learning from scratch, and report the outcomes."""
+    import os
+
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+    from rich.table import Table
+
+    from pug import sweep as sweeping
+
+    spec = sweeping.Spec(str(family), tuple(kb_paths), seed, not no_learn, max_cycles)
+    workers = workers or os.cpu_count() or 1
+    console = Console(highlight=False)
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
+    with Progress(*columns, console=console, disable=quiet, transient=False) as bar:
+        task = bar.add_task(f"sweep {Path(family).name}", total=count)
+        rows = sweeping.sweep(
+            spec, count, workers=workers, scheduler=scheduler, progress=lambda k: bar.advance(task, k)
+        )
+    stats = sweeping.summary(rows)
+    written = sweeping.write_results(spec, rows, Path(output)) if output else []
+    if not quiet:
+        table = Table(title=f"sweep of {Path(family).name}: {count} instances from seed {seed}")
+        table.add_column("what")
+        table.add_column("value", justify="right")
+        table.add_row("achieved", f"{stats['achieved']} / {stats['instances']} ({100 * stats['rate']:.1f}%)")
+        table.add_row("instances with collisions", str(stats["with_collisions"]))
+        table.add_row("mean cycles", f"{stats['mean_cycles']:.1f}")
+        table.add_row("mean learned skills", f"{stats['mean_learned_skills']:.2f}")
+        table.add_row("cpu seconds", f"{stats['wall_s']:.1f}")
+        if output:
+            table.add_row("results", str(Path(output) / "results.csv"))
+            table.add_row("failing instances", f"{len(written)} in {Path(output) / 'failures'}" if written else "none")
+        console.print(table)
+    sys.exit(EXIT_OK if stats["achieved"] == stats["instances"] and not stats["with_collisions"] else EXIT_NOT_ACHIEVED)
+
+
 if __name__ == "__main__":
     main()

@@ -11,16 +11,17 @@ negated). Following §4.2 and §4.3, step by step:
  5. collect the state and control attributes {B} of {P}: they become the elements;
  6. for each control attribute C of {P} (one skill per control, so each affordance
     judges one control; the motion planner combines them) pick the sign S whose
-    full-effect step raises T's core at the current state — so the same goal gives a
-    right or a left turn depending on where the object is (§4.4); when neither sign
-    helps now, the sign that helps in the most favourable probe state (the paper's
-    turn-and-approach learns move-to at 90 degrees, where moving cannot help yet);
+    full-effect step raises T's core the most over the current state and the probe
+    states (so move-to is forward even when the target is behind, as in §3.3's 120
+    degree example); where both signs do equally well somewhere, the one that helps
+    in the current state — so the same goal gives a right or a left turn depending
+    on where the object is (§4.4);
  7. build the affordance concept: substitute the summed increments (C = S x M, other
     controls 0: the skill "in isolation") into the core, giving ?next; its veracity is
     0 when ?u = ?next - ?now <= 0, 1 when ?u reaches its largest value ?umax, and
     ?u / ?umax between (§4.3). ?umax is estimated over the current state and probe
-    states (each input set to 0 or negated in turn), which is exact for the paper's
-    rover examples (docs/semantics.md).
+    states (each changeable input set to 0 in turn), which is exact for the paper's
+    move skill (docs/semantics.md).
 
 Names follow one scheme: the skill is STEM-plus|minus-to-TARGET (STEM is the control
 attribute without "-rate"; TARGET gets "not-" when negated) and its affordance is
@@ -43,6 +44,7 @@ from pug.syntax import ast
 from pug.syntax.printer import print_form
 
 EPS = 1e-9
+SAME_BEST = 0.01  # best cases this close (relatively) count as equal: probes are coarse
 RETRY_AFTER = 20  # cycles before retrying a goal that could not be learned
 
 
@@ -375,15 +377,17 @@ class Learner:
             fn = compile_expr(u_expr, library)
             probes = _probes(env, _changeable_vars(elements, changeable) & free_vars(u_expr))
             values[sign] = [_safe(fn, e) for e in [env, *probes]]
+        # The sign whose full effect helps most where it can help at all (the paper's
+        # move-to is forward even at 120 degrees, where it waits for a turn); the
+        # current state breaks ties (a right or a left turn, §4.4), then +.
+        best = {s: max((x for x in v if x is not None), default=0.0) for s, v in values.items()}
+        if max(best.values()) <= EPS:
+            return "neither sign raises it, here or in any probe state"
         now = {s: v[0] if v[0] is not None else 0.0 for s, v in values.items()}
-        if max(now.values()) > EPS:
-            sign = 1.0 if now[1.0] >= now[-1.0] else -1.0
+        if abs(best[1.0] - best[-1.0]) > SAME_BEST * max(abs(best[1.0]), abs(best[-1.0])):
+            sign = 1.0 if best[1.0] > best[-1.0] else -1.0
         else:
-            # neither sign helps in this state: take the one that helps where it can
-            best = {s: max((x for x in v if x is not None), default=0.0) for s, v in values.items()}
-            if max(best.values()) <= EPS:
-                return "neither sign raises it, here or in any probe state"
-            sign = 1.0 if best[1.0] >= best[-1.0] else -1.0
+            sign = 1.0 if now[1.0] >= now[-1.0] else -1.0
         umax = max((x for x in values[sign] if x is not None), default=0.0)
         return sign, exprs[sign], _round_down(umax)
 
@@ -512,15 +516,16 @@ def _changeable_vars(elements, changeable: set[tuple[str, str]]) -> set[str]:
 
 
 def _probes(env: dict, inputs: set[str]) -> list[dict]:
-    """The current state with one changeable input at a time set to 0 or negated: the
-    states the learner looks at to judge what a full effect is (docs/semantics.md)."""
+    """The current state with one changeable input at a time set to 0: the states the
+    learner looks at, beside the current one, to judge a control's best case and its
+    full effect (docs/semantics.md). Negating inputs was tried and dropped: a negated
+    distance is no state the world can reach, and it skewed the choice of sign."""
     out = []
     for var in sorted(inputs):
         value = env.get(var)
         if isinstance(value, bool) or not isinstance(value, (int, float)) or value == 0:
             continue
         out.append({**env, var: 0.0})
-        out.append({**env, var: -float(value)})
     return out
 
 

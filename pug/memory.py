@@ -22,6 +22,7 @@ class KnowledgeBase:
     processes: dict[str, ast.Process] = field(default_factory=dict)
     motives: list[ast.Motive] = field(default_factory=list)
     scenarios: dict[str, ast.Scenario] = field(default_factory=dict)
+    families: dict[str, ast.Family] = field(default_factory=dict)
     files: list[str] = field(default_factory=list)
     sources: dict[str, str] = field(default_factory=dict)  # file -> text, for error lines
     learned: list[ast.Concept | ast.Skill] = field(default_factory=list)  # in order learned
@@ -62,6 +63,8 @@ class KnowledgeBase:
                 return self.motives, None, "motive"
             case ast.Scenario():
                 return self.scenarios, form.name, "scenario"
+            case ast.Family():
+                return self.families, form.name, "family"
         return None, None, None
 
     def _duplicate(self, form, previous, what: str, name: str) -> PugError:
@@ -70,6 +73,24 @@ class KnowledgeBase:
             form.span,
             f"duplicate {what} '{name}' (first defined at {where})",
             source=self.sources.get(form.span.file) if form.span else None,
+        )
+
+    def fork(self) -> KnowledgeBase:
+        """An independent copy to learn into (the forms themselves are immutable)."""
+        return KnowledgeBase(
+            functions=dict(self.functions),
+            controls=dict(self.controls),
+            concepts=dict(self.concepts),
+            skills=dict(self.skills),
+            processes=dict(self.processes),
+            motives=list(self.motives),
+            scenarios=dict(self.scenarios),
+            families=dict(self.families),
+            files=list(self.files),
+            sources=self.sources,
+            learned=list(self.learned),
+            version=self.version,
+            _motive_heads=dict(self._motive_heads),
         )
 
     def learn(self, form: ast.Concept | ast.Skill) -> None:

@@ -25,7 +25,20 @@ from pug.syntax import ast
 from pug.task import GoalNode, TaskPlanner
 
 MAX_STEPS = 4
+STALL = 1e-4  # goal veracity gained over a horizon below which a plan goes nowhere
 PROGRESS_WEIGHT = 1.0  # weight of the goals' final veracity in a trajectory's value
+
+
+def _never_negative(e: ast.Expr | None) -> bool:
+    """True when every value the expression can take is a constant >= 0."""
+    match e:
+        case ast.Num(value=v):
+            return v >= 0
+        case ast.Cond(clauses=cs):
+            return all(_never_negative(c.value) for c in cs)
+        case ast.Call(op="if", args=(_, a, b)):
+            return _never_negative(a) and _never_negative(b)
+    return False
 
 
 def supporters(nodes: list[GoalNode]) -> dict[Intention, set[Intention]]:
@@ -57,6 +70,7 @@ class MotionPlanner:
         self.committed: list[Intention] = []
         self._last_dropped: list[Intention] = []
         self._maintaining: dict[Intention, Goal] = {}  # chosen maintenance intention -> its subgoal
+        self._negative_motives = [m for m in processor.kb.motives if not _never_negative(m.function)]
 
     def value(self, trajectory: Trajectory, goals: list[Goal]) -> float:
         final = trajectory.states[-1] if trajectory.states else None
@@ -70,15 +84,15 @@ class MotionPlanner:
             for i in tree.executing():
                 if i not in base:
                     base.append(i)
-        if not self.processor.kb.motives:
-            return base
+        if not self._harm_possible(state):
+            return base  # simulation could show no harm: no belief a negative motive values
         # an avoidance under way continues while it is predicted safe: switching back to
         # the bare task plan as soon as the danger leaves the horizon makes the robot
         # dither at its edge
         kept = self._still_valid(self.committed, base, state)
         if kept:
             t = self.simulator.rollout(state, kept, goals, self.threshold)
-            if not t.negatives:
+            if not t.negatives and not self._stalls(t, state, goals):
                 self.committed = kept
                 return kept
         trajectory = self.simulator.rollout(state, base, goals, self.threshold)
@@ -87,6 +101,11 @@ class MotionPlanner:
             return base
         self.committed = self.search(trees, state, base, trajectory, goals)
         return self.committed
+
+    def _harm_possible(self, state: BeliefState) -> bool:
+        """Whether some belief exists that a motive might value below zero. Entities do
+        not appear in simulation, so without one no trajectory can have negative utility."""
+        return any(state.beliefs.get(m.head.type) for m in self._negative_motives)
 
     def _still_valid(self, committed: list[Intention], base: list[Intention], state: BeliefState) -> list[Intention]:
         """The last plan's maintenance intentions, while their subgoals are unmet, added to
@@ -111,6 +130,7 @@ class MotionPlanner:
         current, best = base, self.value(trajectory, goals)
         options = self._maintenance_options(trajectory.first_negatives(), state)
         tried: set[tuple] = {tuple(base)}
+        seen = [(best, base, trajectory)]  # every candidate judged: (value, set, trajectory)
         for _ in range(MAX_STEPS):
             support = supporters(list(trees) + self.maintenance)
             candidates: list[list[Intention]] = []
@@ -129,6 +149,7 @@ class MotionPlanner:
                 tried.add(tuple(cand))
                 t = self.simulator.rollout(state, cand, goals, self.threshold)
                 scored.append((self.value(t, goals), cand))
+                seen.append((self.value(t, goals), cand, t))
                 for b in t.first_negatives():  # new dangers met on the way
                     for group in self._maintenance_options([b], state):
                         if group not in options:
@@ -139,6 +160,7 @@ class MotionPlanner:
             if value <= best + 1e-9:
                 break
             current, best = cand, value
+        current = self._unstall(current, seen, state, goals)
         self._last_dropped = [i for i in base if i not in current]
         self._maintaining = {}
         for node in self.maintenance:
@@ -146,6 +168,27 @@ class MotionPlanner:
                 if i in current:
                     self._maintaining.setdefault(i, node.goal)
         return current
+
+    def _stalls(self, trajectory: Trajectory, state: BeliefState, goals: list[Goal]) -> bool:
+        """No progress toward the goals over the horizon."""
+        if not trajectory.states:
+            return True
+        now = sum(g.veracity(state) for g in goals)
+        return sum(g.veracity(trajectory.states[-1]) for g in goals) <= now + STALL
+
+    def _unstall(self, chosen, seen, state, goals) -> list[Intention]:
+        """A plan that goes nowhere is a failure too. When the best plan stalls, take the
+        best one that progresses while every harm it predicts stays less than half true
+        (a near miss, never a contact); if there is none, the safe stall stands."""
+        by_set = {tuple(c): t for _v, c, t in seen}
+        if tuple(chosen) in by_set and not self._stalls(by_set[tuple(chosen)], state, goals):
+            return chosen
+        moving = [
+            (v, c)
+            for v, c, t in seen
+            if not self._stalls(t, state, goals) and all(b.veracity < 0.5 for _s, b in t.negatives)
+        ]
+        return max(moving, key=lambda vc: vc[0])[1] if moving else chosen
 
     def _with_group(self, current, group, roots, support) -> list[list[Intention]]:
         """Ways to take up one maintenance subgoal's intentions: all of them or only the

@@ -226,9 +226,43 @@ class Scenario:
     world_span: Span | None = _span()  # where the :world value is written
 
 
-Form = Include | Function | Control | Concept | Skill | Process | Motive | Scenario
+@dataclass(frozen=True, slots=True)
+class Repeat:
+    """``(COUNT PATTERN :draw (...))`` in a family: COUNT entities like PATTERN, each
+    with its own draws; their ids get 1, 2, ... appended."""
 
-FORM_KEYWORDS = ("include", "function", "control", "concept", "skill", "process", "motive", "scenario")
+    count: Expr
+    entity: Pattern
+    draws: tuple[Bind, ...] = ()
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Family:
+    """A scenario family (pug sweep): a scenario whose values are drawn at random.
+
+    :draw binds variables in order ((uniform lo hi), (integer lo hi), (choice a ...) or
+    any expression of earlier draws); :entities and :repeat give entities whose
+    attributes are expressions of them; :require lists tests an instance must pass
+    (else it is drawn again); :clearance keeps every two entities with ^x ^y ^radius at
+    least that far apart, surface to surface."""
+
+    name: str
+    world: str = "rover2d"
+    draws: tuple[Bind, ...] = ()
+    entities: tuple[Pattern, ...] = ()
+    repeats: tuple[Repeat, ...] = ()
+    require: tuple[Expr, ...] = ()
+    clearance: float | None = None
+    goals: tuple[Condition, ...] = ()
+    max_cycles: int | None = None
+    threshold: float | None = None
+    span: Span | None = _span()
+
+
+Form = Include | Function | Control | Concept | Skill | Process | Motive | Scenario | Family
+
+FORM_KEYWORDS = ("include", "function", "control", "concept", "skill", "process", "motive", "scenario", "family")
 
 
 @dataclass(frozen=True, slots=True)

@@ -20,6 +20,11 @@ FIELDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "process": ((":elements", ":conditions", ":binds", ":changes"), (":changes",)),
     "motive": ((":elements", ":conditions", ":binds", ":function", ":type"), (":function",)),
     "scenario": ((":world", ":entities", ":goals", ":max-cycles", ":threshold"), (":entities", ":goals")),
+    "family": (
+        (":world", ":draw", ":entities", ":repeat", ":require", ":clearance", ":goals", ":max-cycles", ":threshold"),
+        (":entities", ":goals"),
+    ),
+    "repeat": ((":draw",), ()),
     "control": ((":max",), (":max",)),
 }
 
@@ -266,6 +271,70 @@ class Builder:
             threshold=None if threshold is None else float(threshold),
             span=node.span,
         )
+
+    def form_family(self, node: SList) -> ast.Family | None:
+        if len(node.items) < 2 or not _is(node.items[1], "symbol"):
+            self.fail(node, "family needs a name: (family approach :draw (...) :entities (...) ...)")
+            return None
+        fields = self.fields(node, "family", 2)
+        if fields is None:
+            return None
+        world = "rover2d"
+        if ":world" in fields:
+            if _is(fields[":world"], "symbol"):
+                world = fields[":world"].text
+            else:
+                self.fail(fields[":world"], "family :world must be a name such as rover2d or process")
+        repeats = []
+        raw = fields.get(":repeat")
+        if raw is not None:
+            if not isinstance(raw, SList):
+                self.fail(raw, "expected a list of repeats, e.g. ((?n (object ^id B ...) :draw (...)))")
+            else:
+                for item in raw.items:
+                    rep = self.repeat(item)
+                    if rep is not None:
+                        repeats.append(rep)
+        require = []
+        if ":require" in fields:
+            if not isinstance(fields[":require"], SList):
+                self.fail(fields[":require"], "expected a list of tests, e.g. ((< ?x 9.5))")
+            else:
+                require = [e for e in (self.expr(i) for i in fields[":require"].items) if e is not None]
+        clearance = self.number(fields[":clearance"]) if ":clearance" in fields else None
+        max_cycles = None
+        if ":max-cycles" in fields:
+            n = self.number(fields[":max-cycles"])
+            if n is not None and (int(n) != n or n < 1):
+                self.fail(fields[":max-cycles"], ":max-cycles must be a positive integer")
+            max_cycles = int(n) if n is not None else None
+        threshold = self.number(fields[":threshold"]) if ":threshold" in fields else None
+        if threshold is not None and not 0.0 < threshold <= 1.0:
+            self.fail(fields[":threshold"], ":threshold must lie in (0, 1]")
+        return ast.Family(
+            name=node.items[1].text,
+            world=world,
+            draws=self.binds(fields.get(":draw")),
+            entities=self.patterns(fields.get(":entities"), "expr"),
+            repeats=tuple(repeats),
+            require=tuple(require),
+            clearance=None if clearance is None else float(clearance),
+            goals=self.conditions(fields.get(":goals")),
+            max_cycles=max_cycles,
+            threshold=None if threshold is None else float(threshold),
+            span=node.span,
+        )
+
+    def repeat(self, node: SExpr) -> ast.Repeat | None:
+        if not isinstance(node, SList) or len(node.items) < 2:
+            self.fail(node, "a repeat is (COUNT (type ^attr value ...) :draw (...))")
+            return None
+        count = self.expr(node.items[0])
+        entity = self.pattern(node.items[1], "expr")
+        fields = self.fields(node, "repeat", 2)
+        if count is None or entity is None or fields is None:
+            return None
+        return ast.Repeat(count, entity, self.binds(fields.get(":draw")), node.span)
 
     # ------------------------------------------------------------ sub-forms
     def head(self, node: SExpr) -> ast.Head | None:

@@ -139,6 +139,29 @@ def to_sexpr(form: ast.Form) -> SList:
             if form.function is not None:
                 fields.append((":function", _expr(form.function)))
             fields.append((":type", _sym(form.type)))
+        case ast.Family():
+            head = _sym(form.name)
+            fields.append((":world", _sym(form.world)))
+            if form.draws:
+                fields.append((":draw", _binds(form.draws)))
+            fields.append((":entities", SList(tuple(_pattern(p) for p in form.entities))))
+            if form.repeats:
+                reps = []
+                for r in form.repeats:
+                    items: list[SExpr] = [_expr(r.count), _pattern(r.entity)]
+                    if r.draws:
+                        items += [_kw(":draw"), _binds(r.draws)]
+                    reps.append(SList(tuple(items)))
+                fields.append((":repeat", SList(tuple(reps))))
+            if form.require:
+                fields.append((":require", SList(tuple(_expr(e) for e in form.require))))
+            if form.clearance is not None:
+                fields.append((":clearance", Atom("number", number_text(form.clearance))))
+            fields.append((":goals", SList(tuple(_condition(c) for c in form.goals))))
+            if form.max_cycles is not None:
+                fields.append((":max-cycles", Atom("number", str(form.max_cycles))))
+            if form.threshold is not None:
+                fields.append((":threshold", Atom("number", number_text(form.threshold))))
         case ast.Scenario():
             head = _sym(form.name)
             fields.append((":world", _sym(form.world)))

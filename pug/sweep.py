@@ -1,0 +1,240 @@
+"""`pug sweep`: run many instances of a scenario family, each learning from scratch,
+in parallel — a local process pool by default, or a dask.distributed cluster.
+
+Instances are numbered 0..N-1 and instance k uses the seed S + k, so every instance
+(and every sweep) is reproducible and results come back in instance order whatever
+the scheduling. Work goes out in chunks so per-task overhead stays small; each worker
+loads the family's knowledge once and forks it for every instance.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+
+from pug.errors import PugError, PugErrors, Span
+from pug.syntax import ast
+from pug.syntax.loader import Loader
+from pug.syntax.printer import print_form
+
+COLUMNS = (
+    "instance",
+    "seed",
+    "achieved",
+    "reason",
+    "cycles",
+    "collisions",
+    "fuel",
+    "learned_skills",
+    "learned_concepts",
+    "min_clearance",
+    "wall_s",
+)
+
+
+@dataclass(frozen=True)
+class Spec:
+    """What every worker needs to run instances: plain data, so it pickles."""
+
+    family_file: str
+    kb_files: tuple[str, ...] = ()
+    seed: int = 0
+    learn: bool = True
+    max_cycles: int | None = None
+
+
+# ---------------------------------------------------------------- one worker
+
+_loaded: dict[Spec, tuple] = {}  # per worker process: spec -> (kb, family, sampler, kb_files)
+
+
+def _load(spec: Spec):
+    if spec not in _loaded:
+        from pug.expr import FunctionLibrary
+        from pug.families import Sampler
+
+        loader = Loader()
+        loader.load(spec.family_file)
+        for p in spec.kb_files:
+            loader.load(p)
+        if loader.errors:
+            raise PugErrors(loader.errors)
+        own = [f for m in loader.modules if m.file == spec.family_file for f in m.forms if isinstance(f, ast.Family)]
+        if not own:
+            raise PugError(
+                Span(spec.family_file, 1, 1),
+                "this file defines no (family ...)",
+                source=loader.kb.sources.get(spec.family_file),
+            )
+        kb_files = [
+            m.file for m in loader.modules if not any(isinstance(f, (ast.Scenario, ast.Family)) for f in m.forms)
+        ]
+        _loaded[spec] = (loader.kb, own[0], Sampler(own[0], FunctionLibrary(loader.kb.functions)), kb_files)
+    return _loaded[spec]
+
+
+def run_instance(spec: Spec, index: int) -> dict:
+    from pug.agent import Agent
+    from pug.learn import Learner
+    from pug.worlds import WORLDS
+
+    kb0, family, sampler, _files = _load(spec)
+    seed = spec.seed + index
+    start = time.perf_counter()
+    scenario = sampler.instance(seed)
+    kb = kb0.fork()
+    world = WORLDS[scenario.world](scenario, kb)
+    learner = Learner(kb, scenario=scenario.name) if spec.learn else None
+    agent = Agent(kb, scenario, world, learner=learner, max_cycles=spec.max_cycles)
+    clearance = _Clearance(world)
+    agent.observers.append(clearance)
+    result = agent.run()
+    return {
+        "instance": index,
+        "seed": seed,
+        "achieved": result.achieved,
+        "reason": result.reason,
+        "cycles": result.cycles,
+        "collisions": result.collisions,
+        "fuel": None if result.fuel is None else round(result.fuel, 6),
+        "learned_skills": len(result.learned_skills),
+        "learned_concepts": len(result.learned_concepts),
+        "min_clearance": None if clearance.gap == math.inf else round(clearance.gap, 6),
+        "wall_s": round(time.perf_counter() - start, 3),
+    }
+
+
+class _Clearance:
+    """The smallest gap between any robot's and any obstacle's surfaces over a run."""
+
+    def __init__(self, world) -> None:
+        self.world = world
+        self.gap = math.inf
+
+    def __call__(self, cycle: int) -> None:
+        truth = self.world.truth()
+        robots = [v for v in truth.values() if "heading" in v]
+        for o in truth.values():
+            if o.get("type") != "obstacle":
+                continue
+            for r in robots:
+                self.gap = min(self.gap, math.hypot(r["x"] - o["x"], r["y"] - o["y"]) - r["radius"] - o["radius"])
+
+
+def run_chunk(spec: Spec, indices: list[int]) -> list[dict]:
+    return [run_instance(spec, i) for i in indices]
+
+
+# ---------------------------------------------------------------- the sweep
+
+
+def chunks(n: int, workers: int) -> list[list[int]]:
+    """About eight chunks per worker, at most 25 instances each."""
+    size = max(1, min(25, math.ceil(n / max(1, workers * 8))))
+    return [list(range(k, min(n, k + size))) for k in range(0, n, size)]
+
+
+def sweep(
+    spec: Spec, n: int, *, workers: int = 1, scheduler: str | None = None, progress: Callable[[int], None] | None = None
+) -> list[dict]:
+    """Rows for instances 0..n-1, in order."""
+    _load(spec)  # report a bad family here, not from inside a worker
+    parts = chunks(n, workers)
+    rows: list[dict] = []
+    if scheduler:
+        rows = _on_dask(spec, parts, scheduler, progress)
+    elif workers <= 1:
+        for part in parts:
+            rows.extend(run_chunk(spec, part))
+            if progress:
+                progress(len(part))
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(run_chunk, spec, part) for part in parts]
+            for f in as_completed(futures):
+                got = f.result()
+                rows.extend(got)
+                if progress:
+                    progress(len(got))
+    return sorted(rows, key=lambda r: r["instance"])
+
+
+def _on_dask(spec: Spec, parts, address: str, progress) -> list[dict]:
+    try:
+        from dask.distributed import Client, as_completed as dask_completed
+    except ImportError:
+        raise PugError(None, "--scheduler needs dask.distributed: pip install 'pug[dask]'") from None
+    try:
+        client = Client(address, timeout=10)
+    except (OSError, TimeoutError) as exc:
+        raise PugError(None, f"cannot reach the dask scheduler at {address}: {exc}") from None
+    rows: list[dict] = []
+    try:
+        futures = client.map(run_chunk, [spec] * len(parts), parts, pure=False)
+        for f in dask_completed(futures):
+            got = f.result()
+            rows.extend(got)
+            if progress:
+                progress(len(got))
+    finally:
+        client.close()
+    return rows
+
+
+# ---------------------------------------------------------------- output
+
+
+def summary(rows: list[dict]) -> dict:
+    n = len(rows)
+    achieved = sum(r["achieved"] for r in rows)
+    return {
+        "instances": n,
+        "achieved": achieved,
+        "rate": achieved / n if n else 0.0,
+        "collisions": sum(r["collisions"] for r in rows),
+        "with_collisions": sum(1 for r in rows if r["collisions"]),
+        "mean_cycles": sum(r["cycles"] for r in rows) / n if n else 0.0,
+        "mean_learned_skills": sum(r["learned_skills"] for r in rows) / n if n else 0.0,
+        "wall_s": sum(r["wall_s"] for r in rows),
+    }
+
+
+def write_results(spec: Spec, rows: list[dict], out: Path) -> list[Path]:
+    """results.jsonl, results.csv and failures/*.pug (standalone, for pug run)."""
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "results.jsonl", "w", encoding="utf-8") as fh:
+        for r in rows:
+            fh.write(json.dumps(r) + "\n")
+    with open(out / "results.csv", "w", encoding="utf-8", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=COLUMNS)
+        w.writeheader()
+        w.writerows(rows)
+    failed = [r for r in rows if not r["achieved"] or r["collisions"]]
+    written = []
+    if failed:
+        _kb, family, sampler, kb_files = _load(spec)
+        folder = out / "failures"
+        folder.mkdir(exist_ok=True)
+        for r in failed:
+            path = folder / f"{family.name}-{r['seed']}.pug"
+            path.write_text(replay_source(sampler.instance(r["seed"]), kb_files, folder, r), encoding="utf-8")
+            written.append(path)
+    return written
+
+
+def replay_source(scenario: ast.Scenario, kb_files: Iterable[str], folder: Path, row: dict) -> str:
+    lines = [
+        f";;; A failed sweep instance (seed {row['seed']}): {row['reason']}; collisions {row['collisions']}.",
+        ";;; Replay: pug run THIS-FILE",
+        "",
+    ]
+    for f in kb_files:
+        lines.append(print_form(ast.Include(os.path.relpath(Path(f).resolve(), folder.resolve()))))
+    return "\n".join(lines) + "\n\n" + print_form(scenario) + "\n"

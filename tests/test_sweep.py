@@ -1,0 +1,140 @@
+"""Sweeps (issue 6): scenario families, parallel and distributed runs."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from pug.cli import main
+from pug.expr import FunctionLibrary
+from pug.families import Sampler
+from pug.session import bundled, make_session
+from pug.sweep import Spec, chunks, sweep
+from pug.syntax.loader import load
+
+FAMILIES = bundled("scenarios/families")
+
+
+def _family(name):
+    kb = load([FAMILIES / f"{name}.pug"])
+    return Sampler(next(iter(kb.families.values())), FunctionLibrary(kb.functions))
+
+
+def test_an_instance_is_a_function_of_its_seed():
+    sampler = _family("obstacles")
+    assert sampler.instance(7) == sampler.instance(7)
+    assert sampler.instance(7) != sampler.instance(8)
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_obstacle_instances_keep_every_gap_wide_enough(seed):
+    import math
+
+    scenario = _family("obstacles").instance(seed)
+    circles = [(e.get("x").value, e.get("y").value, e.get("radius").value, e.get("id").name) for e in scenario.entities]
+    obstacles = [c for c in circles if c[3].startswith("B")]
+    assert 1 <= len(obstacles) <= 5
+    for k, (x1, y1, r1, _) in enumerate(circles):
+        for x2, y2, r2, _ in circles[k + 1 :]:
+            assert math.hypot(x1 - x2, y1 - y2) - r1 - r2 >= 0.8
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_approach_instances_put_the_target_inside_the_world_at_the_drawn_range(seed):
+    scenario = _family("approach").instance(seed)
+    robot, target = scenario.entities
+    tx, ty = target.get("x").value, target.get("y").value
+    assert 0.6 <= tx <= 9.4 and 0.6 <= ty <= 9.4
+    import math
+
+    d = math.hypot(tx - robot.get("x").value, ty - robot.get("y").value)
+    assert 1.0 - 1e-5 <= d <= 8.0 + 1e-5
+
+
+def test_chunks_cover_every_instance_once():
+    parts = chunks(103, 2)
+    assert sorted(i for p in parts for i in p) == list(range(103))
+    assert max(len(p) for p in parts) <= 25
+
+
+def _without_wall(rows):
+    return [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]
+
+
+def test_parallel_sweep_gives_the_serial_results():
+    spec = Spec(str(FAMILIES / "approach.pug"), seed=5)
+    serial = sweep(spec, 6, workers=1)
+    parallel = sweep(spec, 6, workers=2)
+    assert _without_wall(serial) == _without_wall(parallel)
+    assert [r["instance"] for r in serial] == list(range(6))
+    assert all(r["achieved"] and r["collisions"] == 0 for r in serial)
+
+
+@pytest.mark.slow
+def test_the_dask_path_gives_the_local_results():
+    distributed = pytest.importorskip("distributed")
+    spec = Spec(str(FAMILIES / "approach.pug"), seed=11)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        remote = sweep(spec, 6, scheduler=cluster.scheduler_address)
+    assert _without_wall(remote) == _without_wall(sweep(spec, 6, workers=1))
+
+
+def test_sweep_command_writes_results_and_replayable_failures(tmp_path):
+    out = tmp_path / "out"
+    # a cycle limit too short to reach the target: every instance fails, and is saved
+    r = CliRunner().invoke(
+        main,
+        [
+            "sweep",
+            str(FAMILIES / "approach.pug"),
+            "--n",
+            "3",
+            "--seed",
+            "0",
+            "--workers",
+            "1",
+            "--max-cycles",
+            "5",
+            "-o",
+            str(out),
+        ],
+    )
+    assert r.exit_code == 1, r.output
+    rows = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
+    assert [row["seed"] for row in rows] == [0, 1, 2]
+    with open(out / "results.csv") as fh:
+        header = next(csv.reader(fh))
+    for column in ("seed", "achieved", "cycles", "collisions", "fuel", "learned_skills", "wall_s"):
+        assert column in header
+    failures = sorted((out / "failures").glob("*.pug"))
+    assert [f.name for f in failures] == ["approach-0.pug", "approach-1.pug", "approach-2.pug"]
+    # a saved failure is a standalone scenario: it checks and runs (here to the goal)
+    assert CliRunner().invoke(main, ["check", str(failures[0])]).exit_code == 0
+    session = make_session(failures[0])
+    assert session.agent.run().achieved
+    assert "achieved" in r.output and "0 / 3" in r.output
+
+
+def test_a_family_that_cannot_be_drawn_is_a_user_error(tmp_path):
+    f = tmp_path / "bad.pug"
+    f.write_text(
+        f'(include "{bundled("kb/rover.pug")}")\n'
+        "(family never :draw ((?x (uniform 0.0 1.0)))\n"
+        "  :entities ((robot ^id R1 ^x ?x ^y 1.0 ^heading 0.0 ^radius 0.15 ^fuel 50.0)\n"
+        "             (object ^id O1 ^type target ^x 5.0 ^y 5.0 ^radius 0.4))\n"
+        "  :require ((> ?x 2.0)) :goals ((robot-at ^id (R1 O1))))\n"
+    )
+    r = CliRunner().invoke(main, ["sweep", str(f), "--n", "1", "--workers", "1"])
+    assert r.exit_code == 2
+    assert "bad.pug:2:1: error: family never: no instance satisfies :require" in r.output
+    assert "Traceback" not in r.output
+
+
+def test_sweep_of_a_file_without_a_family(tmp_path):
+    r = CliRunner().invoke(main, ["sweep", str(bundled("scenarios/approach.pug")), "--n", "1"])
+    assert r.exit_code == 2
+    assert "error: this file defines no (family ...)" in r.output
