@@ -136,14 +136,7 @@ class CPattern:
         return instantiate(self.id_vars, env)
 
 
-def _constant(e: ast.Expr) -> object:
-    if isinstance(e, ast.Num):
-        return e.value
-    if isinstance(e, ast.Sym):
-        return e.name
-    if isinstance(e, ast.Str):
-        return e.value
-    raise TypeError(f"not a constant: {e!r}")
+_constant = ast.constant_value
 
 
 def instantiate(value: ast.Value | None, env: Mapping) -> object:

@@ -178,14 +178,7 @@ class JoinCompiler:
         return _build(source, {**self.gen.consts, **consts}, name)
 
 
-def _constant(e: ast.Expr) -> object:
-    if isinstance(e, ast.Num):
-        return e.value
-    if isinstance(e, ast.Sym):
-        return e.name
-    if isinstance(e, ast.Str):
-        return e.value
-    raise TypeError(f"not a constant: {e!r}")
+_constant = ast.constant_value
 
 
 def _num(v):

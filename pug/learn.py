@@ -389,7 +389,7 @@ class Learner:
         else:
             sign = 1.0 if now[1.0] >= now[-1.0] else -1.0
         umax = max((x for x in values[sign] if x is not None), default=0.0)
-        return sign, exprs[sign], _round_down(umax)
+        return sign, exprs[sign], _round6(umax)
 
     def _forms(self, target, goal, elements, head_ids, control, sign, u_expr, umax, instances):
         stem = control.attr[:-5] if control.attr.endswith("-rate") else control.attr
@@ -529,14 +529,11 @@ def _probes(env: dict, inputs: set[str]) -> list[dict]:
     return out
 
 
-def _round_down(x: float) -> float:
-    """x to six significant digits, never above x (so the affordance reaches 1 at its
-    full effect rather than stopping just short of it)."""
-    from decimal import ROUND_FLOOR, Decimal
-
-    d = Decimal(x)
-    exponent = d.adjusted() - 5
-    return float(d.quantize(Decimal(1).scaleb(exponent), rounding=ROUND_FLOOR))
+def _round6(x: float) -> float:
+    """x to six significant digits, for readable learned knowledge (0.01, not
+    0.009999999999999981). Rounding up by a hair only leaves the affordance a hair
+    below 1 at full effect, which counts as achieved at any threshold below 1."""
+    return float(f"{x:.6g}")
 
 
 def _safe(fn, env: dict) -> float | None:

@@ -136,8 +136,10 @@ def run_chunk(spec: Spec, indices: list[int]) -> list[dict]:
 
 
 def chunks(n: int, workers: int) -> list[list[int]]:
-    """About eight chunks per worker, at most 25 instances each."""
-    size = max(1, min(25, math.ceil(n / max(1, workers * 8))))
+    """About 32 chunks per worker, at most 25 instances each: instances vary a lot in
+    cost (an obstacle layout can take 50x the median), so small chunks keep the last
+    ones from leaving a worker idle, while per-chunk overhead stays negligible."""
+    size = max(1, min(25, math.ceil(n / max(1, workers * 32))))
     return [list(range(k, min(n, k + size))) for k in range(0, n, size)]
 
 
@@ -168,7 +170,8 @@ def sweep(
 
 def _on_dask(spec: Spec, parts, address: str, progress) -> list[dict]:
     try:
-        from dask.distributed import Client, as_completed as dask_completed
+        from dask.distributed import Client
+        from dask.distributed import as_completed as dask_completed
     except ImportError:
         raise PugError(None, "--scheduler needs dask.distributed: pip install 'pug[dask]'") from None
     try:

@@ -66,6 +66,18 @@ class Cond:
 
 Expr = Num | Var | Sym | Str | Call | Cond
 
+
+def constant_value(e: Expr) -> object:
+    """The Python value of a constant expression: a number, a symbol's name, a string."""
+    if isinstance(e, Num):
+        return e.value
+    if isinstance(e, Sym):
+        return e.name
+    if isinstance(e, Str):
+        return e.value
+    raise TypeError(f"not a constant: {e!r}")
+
+
 # ---------------------------------------------------------------- patterns
 
 
