@@ -9,7 +9,6 @@ zero, for STUCK_CYCLES cycles in a row).
 
 from __future__ import annotations
 
-import logging
 from dataclasses import dataclass, field
 
 from pug.beliefs import BeliefState, Inference
@@ -19,8 +18,6 @@ from pug.state import Goal, Intention, StateProcessor, goal_of
 from pug.syntax import ast
 from pug.task import GoalNode, TaskPlanner
 from pug.trace import Trace
-
-log = logging.getLogger("pug.agent")
 
 DEFAULT_THRESHOLD = 0.99
 DEFAULT_MAX_CYCLES = 1000

@@ -1,13 +1,12 @@
-"""The `pug` command (CONTRACT §2): run, learn, check, fmt.
+"""The `pug` command (CONTRACT §2): run, learn, check, fmt, sweep.
 
 User errors are printed as FILE:LINE:COL: error: ... with the source line and a caret,
-and exit with status 2; logging is configured here and only here.
+and exit with status 2. Console output goes through pug.report, configured here.
 """
 
 from __future__ import annotations
 
 import functools
-import logging
 import sys
 from pathlib import Path
 
@@ -68,8 +67,6 @@ def _execute(scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, qu
     from pug.report import Reporter
     from pug.session import DEFAULT_SCENARIO, bundled, make_session
 
-    if verbose:
-        logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
     path = scenario if scenario is not None else str(bundled("scenarios/" + DEFAULT_SCENARIO))
     if plot_path:
         from pug.plot import check_plot_path
