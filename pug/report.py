@@ -17,12 +17,17 @@ from rich.text import Text
 CHANGE = 1e-3  # a belief's veracity must move this much to be shown as changed (-v)
 
 
+FLICKER = 10  # cycles: a restart this soon after a stop is not re-announced
+
+
 class Reporter:
     def __init__(self, *, quiet: bool = False, verbose: bool = False, console: Console | None = None) -> None:
         self.quiet = quiet
         self.verbose = verbose and not quiet
         self.console = console or Console(file=sys.stdout, highlight=False, soft_wrap=True)
         self._last: dict[str, float] = {}
+        self._stopped_at: dict[str, int] = {}  # intention text -> cycle it last stopped
+        self._flickering: set[str] = set()  # restarted too soon to be announced
 
     def say(self, text: str) -> None:
         if not self.quiet:
@@ -44,9 +49,20 @@ class Reporter:
         self._event(cycle, ("cannot learn", "bold red"), f": {message}")
 
     def intention_started(self, cycle: int, intention, reason: str) -> None:
-        self._event(cycle, ("start", "cyan"), f" {intention.text()} ({reason})")
+        text = intention.text()
+        stopped = self._stopped_at.get(text)
+        if stopped is not None and cycle - stopped <= FLICKER and not self.verbose:
+            # an intention hovering at its target's threshold stops and restarts every
+            # few cycles; the trace has every event, the story only the first and last
+            self._flickering.add(text)
+            return
+        self._flickering.discard(text)
+        self._event(cycle, ("start", "cyan"), f" {text} ({reason})")
 
     def intention_stopped(self, cycle: int, text: str, reason: str) -> None:
+        self._stopped_at[text] = cycle
+        if text in self._flickering:
+            return
         self._event(cycle, ("stop", "magenta"), f" {text} ({reason})")
 
     # ------------------------------------------------------------ -v: one line a cycle
