@@ -235,12 +235,7 @@ class Builder:
         fields = self.fields(node, "scenario", 2)
         if fields is None:
             return None
-        world = "rover2d"
-        if ":world" in fields:
-            if _is(fields[":world"], "symbol"):
-                world = fields[":world"].text
-            else:
-                self.fail(fields[":world"], "scenario :world must be a name such as rover2d or process")
+        world = self.world(fields, "scenario")
         entities = self.patterns(fields.get(":entities"), "match")
         for entity in entities:
             for slot in entity.slots:
@@ -249,6 +244,29 @@ class Builder:
                         slot.span,
                         f"entity attribute ^{slot.attr} must be a constant: a number, a symbol, a string or a tuple of them",
                     )
+        max_cycles, threshold = self.limits(fields)
+        return ast.Scenario(
+            name=node.items[1].text,
+            world=world,
+            world_span=fields[":world"].span if ":world" in fields else None,
+            entities=entities,
+            goals=self.conditions(fields.get(":goals")),
+            max_cycles=max_cycles,
+            threshold=threshold,
+            span=node.span,
+        )
+
+    def world(self, fields: dict[str, SExpr], kind: str) -> str:
+        """A scenario's or family's :world (default rover2d)."""
+        if ":world" not in fields:
+            return "rover2d"
+        if _is(fields[":world"], "symbol"):
+            return fields[":world"].text
+        self.fail(fields[":world"], f"{kind} :world must be a name such as rover2d or process")
+        return "rover2d"
+
+    def limits(self, fields: dict[str, SExpr]) -> tuple[int | None, float | None]:
+        """:max-cycles and :threshold of a scenario or family."""
         max_cycles = None
         if ":max-cycles" in fields:
             n = self.number(fields[":max-cycles"])
@@ -261,16 +279,7 @@ class Builder:
             threshold = self.number(fields[":threshold"])
             if threshold is not None and not 0.0 < threshold <= 1.0:
                 self.fail(fields[":threshold"], ":threshold must lie in (0, 1]")
-        return ast.Scenario(
-            name=node.items[1].text,
-            world=world,
-            world_span=fields[":world"].span if ":world" in fields else None,
-            entities=entities,
-            goals=self.conditions(fields.get(":goals")),
-            max_cycles=max_cycles,
-            threshold=None if threshold is None else float(threshold),
-            span=node.span,
-        )
+        return max_cycles, None if threshold is None else float(threshold)
 
     def form_family(self, node: SList) -> ast.Family | None:
         if len(node.items) < 2 or not _is(node.items[1], "symbol"):
@@ -279,12 +288,7 @@ class Builder:
         fields = self.fields(node, "family", 2)
         if fields is None:
             return None
-        world = "rover2d"
-        if ":world" in fields:
-            if _is(fields[":world"], "symbol"):
-                world = fields[":world"].text
-            else:
-                self.fail(fields[":world"], "family :world must be a name such as rover2d or process")
+        world = self.world(fields, "family")
         repeats = []
         raw = fields.get(":repeat")
         if raw is not None:
@@ -302,15 +306,7 @@ class Builder:
             else:
                 require = [e for e in (self.expr(i) for i in fields[":require"].items) if e is not None]
         clearance = self.number(fields[":clearance"]) if ":clearance" in fields else None
-        max_cycles = None
-        if ":max-cycles" in fields:
-            n = self.number(fields[":max-cycles"])
-            if n is not None and (int(n) != n or n < 1):
-                self.fail(fields[":max-cycles"], ":max-cycles must be a positive integer")
-            max_cycles = int(n) if n is not None else None
-        threshold = self.number(fields[":threshold"]) if ":threshold" in fields else None
-        if threshold is not None and not 0.0 < threshold <= 1.0:
-            self.fail(fields[":threshold"], ":threshold must lie in (0, 1]")
+        max_cycles, threshold = self.limits(fields)
         return ast.Family(
             name=node.items[1].text,
             world=world,
@@ -321,7 +317,7 @@ class Builder:
             clearance=None if clearance is None else float(clearance),
             goals=self.conditions(fields.get(":goals")),
             max_cycles=max_cycles,
-            threshold=None if threshold is None else float(threshold),
+            threshold=threshold,
             span=node.span,
         )
 
