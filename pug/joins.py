@@ -173,6 +173,23 @@ class JoinCompiler:
             code = self.expr(b.expr)
             self.emit(f"{self.scope.bind(b.var)} = {code}")
 
+    def match(self, form, head_tests: tuple[ast.Pattern, str] | None = None) -> str:
+        """The shared opening of every structure: a one-pass loop (so `continue` always
+        has a loop), optional tests on a head belief, the element loops, the condition
+        look-ups and the binds. Returns the name holding the conditions' conjunction."""
+        self.emit("for _once in (0,):")
+        self.depth += 1
+        if head_tests is not None:
+            self.tests(head_tests[0], head_tests[1], self.scope)
+        for p in form.elements:
+            self.element(p)
+        self.emit("ver = 1.0")
+        ver = "ver"
+        for c in form.conditions:
+            ver = self.condition(c, ver)
+        self.binds(form.binds)
+        return ver
+
     def build(self, name: str, params: str, consts: dict) -> object:
         source = f"def {name}({params}):\n" + "\n".join(self.lines) + "\n"
         return _build(source, {**self.gen.consts, **consts}, name)
@@ -197,15 +214,7 @@ _RUNTIME = {"_MISS": _MISS, "_one": _one, "_all": _all, "_num": _num, "tuple": t
 def compile_concept(concept: ast.Concept, library: FunctionLibrary, concept_names: set[str], belief_cls):
     """fn(P, B, table) adding this concept's beliefs to table (id -> Belief)."""
     jc = JoinCompiler(library, concept_names)
-    jc.emit("for _once in (0,):")
-    jc.depth += 1
-    for p in concept.elements:
-        jc.element(p)
-    jc.emit("ver = 1.0")
-    ver = "ver"
-    for c in concept.conditions:
-        ver = jc.condition(c, ver)
-    jc.binds(concept.binds)
+    ver = jc.match(concept)
     if concept.veracity is not None:
         jc.emit(f"own = _num({jc.expr(concept.veracity)})")
         jc.emit("own = 0.0 if own < 0.0 else (1.0 if own > 1.0 else own)")
@@ -231,16 +240,7 @@ def compile_concept(concept: ast.Concept, library: FunctionLibrary, concept_name
 def compile_motive(motive: ast.Motive, library: FunctionLibrary, concept_names: set[str]):
     """fn(P, B, hb) -> this motive's utility for head belief hb (None if it does not apply)."""
     jc = JoinCompiler(library, concept_names)
-    jc.emit("for _once in (0,):")
-    jc.depth += 1
-    jc.tests(motive.head, "hb.slots", jc.scope)
-    for p in motive.elements:
-        jc.element(p)
-    jc.emit("ver = 1.0")
-    ver = "ver"
-    for c in motive.conditions:
-        ver = jc.condition(c, ver)
-    jc.binds(motive.binds)
+    ver = jc.match(motive, (motive.head, "hb.slots"))
     jc.emit(f"return _num({jc.expr(motive.function)}) * hb.veracity * {ver}")
     jc.depth = 1
     jc.emit("return None")
@@ -248,13 +248,10 @@ def compile_motive(motive: ast.Motive, library: FunctionLibrary, concept_names: 
 
 
 def compile_process(process: ast.Process, library: FunctionLibrary, concept_names: set[str]):
-    """fn(P, B, out) adding this process's increments to out[(id, attr)]."""
+    """fn(P, B, out) adding this process's increments to out[(id, attr)] (processes
+    with :conditions use the generic path, which counts each element match once)."""
     jc = JoinCompiler(library, concept_names)
-    jc.emit("for _once in (0,):")
-    jc.depth += 1
-    for p in process.elements:
-        jc.element(p)
-    jc.binds(process.binds)
+    jc.match(process)
     for change in process.changes:
         ident = jc.id_code(change.get("id"), jc.scope) or "None"
         for slot in change.slots:

@@ -11,7 +11,7 @@ import math
 import random
 from pathlib import Path
 
-from pug.session import bundled
+from pug.session import bundled, make_session
 
 MIN_GAP = 0.8  # between obstacle surfaces
 
@@ -71,3 +71,12 @@ def min_clearance(trace_path: Path) -> float:
                 d = math.hypot(robot["x"] - e["x"], robot["y"] - e["y"])
                 gap = min(gap, d - robot["radius"] - e["radius"])
     return gap
+
+
+def run_traced(path, kbs=(), *, learn: bool, folder: Path):
+    """Run a scenario as `pug run --trace folder/trace.jsonl` does: (session, result, trace path)."""
+    trace = Path(folder) / "trace.jsonl"
+    with open(trace, "w") as fh:
+        session = make_session(path, kbs, learn=learn, trace_stream=fh)
+        result = session.agent.run()
+    return session, result, trace

@@ -10,7 +10,7 @@ import pytest
 from click.testing import CliRunner
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from layouts import min_clearance, write_layout
+from layouts import min_clearance, run_traced, write_layout
 
 from pug import algebra
 from pug.cli import main
@@ -24,10 +24,7 @@ ROVER = bundled("kb/rover.pug")
 
 
 def run(path, kbs=(), learn=True, tmp_path=None):
-    trace = Path(tmp_path) / "trace.jsonl"
-    with open(trace, "w") as fh:
-        session = make_session(path, kbs, learn=learn, trace_stream=fh)
-        result = session.agent.run()
+    session, result, trace = run_traced(path, kbs, learn=learn, folder=tmp_path)
     records = [json.loads(line) for line in trace.read_text().splitlines()]
     return session, result, records
 

@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 import pytest
-from layouts import min_clearance, write_layout
+from layouts import min_clearance, run_traced, write_layout
 
 from pug.motion import MotionPlanner
 from pug.session import bundled, make_session
@@ -22,11 +22,7 @@ SCENARIOS = bundled("scenarios")
 
 
 def _run(path, kbs=(), learn=False, tmp_path=None):
-    trace = Path(tmp_path) / "t.jsonl"
-    with open(trace, "w") as fh:
-        session = make_session(path, kbs, learn=learn, trace_stream=fh)
-        result = session.agent.run()
-    return session, result, trace
+    return run_traced(path, kbs, learn=learn, folder=tmp_path)
 
 
 def _cycles(trace):
