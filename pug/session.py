@@ -4,23 +4,18 @@ build the world, the agent and (unless disabled) the learner, and run the cycle.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 from pug.agent import Agent, RunResult
 from pug.errors import PugError, PugErrors, Span
 from pug.memory import KnowledgeBase
+from pug.resources import bundled  # noqa: F401  (re-exported for the CLI and tests)
 from pug.syntax import ast
 from pug.syntax.loader import Loader
 from pug.trace import Trace
 from pug.worlds import WORLDS
 
 DEFAULT_SCENARIO = "avoid-obstacles.pug"
-
-
-def bundled(relative: str) -> Path:
-    """A file shipped inside the package (kb/, scenarios/), as a real path."""
-    return Path(str(resources.files("pug").joinpath(relative)))
 
 
 @dataclass

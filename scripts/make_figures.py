@@ -34,7 +34,7 @@ OUT = Path("docs") / "figures"
 def make(name: str) -> bool:
     # paths relative to the repository root, so the learned files' provenance lines
     # and includes do not name this machine's directories
-    scenario = Path("pug") / "scenarios" / f"{name}.pug"
+    scenario = Path("scenarios") / f"{name}.pug"
     session = make_session(str(scenario), learn=True)
     result = session.agent.run()
     plot_run(session, OUT / f"{name}.png", None)

@@ -1,4 +1,4 @@
-"""The reference reader: the grammar ``pug/grammars/pug.lark`` run by Lark (LALR, strict).
+"""The reference reader: the grammar ``grammars/pug.lark`` run by Lark (LALR, strict).
 
 `pug.syntax.reader` is what pug uses: it compiles the same grammar's terminals into one
 scanner and is much faster. This module is the yardstick the test suite holds it to

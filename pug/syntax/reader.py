@@ -1,6 +1,6 @@
 """The reader: .pug text -> S-expression models with positions, plus comments.
 
-The syntax is defined once, by ``pug/grammars/pug.lark``. Its terminal regexes are
+The syntax is defined once, by ``grammars/pug.lark``. Its terminal regexes are
 compiled into one scanner and, since the structure above the tokens is only nested
 lists, a small stack machine builds them. This reads a 5,000-form file twenty times
 faster than Lark's own LALR parser, which is kept as the reference
@@ -18,8 +18,8 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 from functools import lru_cache
-from importlib import resources
 
+from pug.resources import bundled
 from pug.errors import PugError, Span
 from pug.syntax import ast
 from pug.syntax.sexpr import Atom, Comment, SExpr, SList
@@ -68,7 +68,7 @@ def _column(data: bytes, at: int) -> int:
 
 
 def grammar_text() -> str:
-    return resources.files("pug").joinpath("grammars/pug.lark").read_text(encoding="utf-8")
+    return bundled("grammars/pug.lark").read_text(encoding="utf-8")
 
 
 _TERMINAL_LINE = re.compile(r"^([A-Z_][A-Z0-9_]*)(?:\.-?\d+)?[ \t]*:[ \t]*/(.*)/([imslux]*)[ \t]*$", re.MULTILINE)
