@@ -19,8 +19,8 @@ import re
 from dataclasses import dataclass, field
 from functools import lru_cache
 
-from pug.resources import bundled
 from pug.errors import PugError, Span
+from pug.resources import bundled
 from pug.syntax import ast
 from pug.syntax.sexpr import Atom, Comment, SExpr, SList
 
