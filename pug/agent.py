@@ -5,6 +5,9 @@ A run stops when every goal's veracity reaches the achievement threshold (the
 scenario's :threshold, default 0.99), at the cycle limit, when the robot is out of
 fuel, or when nothing can make progress (no intention runs, or the controls stay at
 zero, for STUCK_CYCLES cycles in a row).
+
+`Agent.step()` runs one cycle and returns its `CycleRecord`; `Agent.run()` steps until
+the run ends and returns the `RunResult`.
 """
 
 from __future__ import annotations
@@ -39,6 +42,47 @@ class RunResult:
     failures: list[str] = field(default_factory=list)  # learning failures, as messages
 
 
+class CycleRecord:
+    """What one decision cycle did: the beliefs it held, the intentions it executed and
+    the controls it sent. Texts are built on first access, so a run that never reads
+    them pays nothing."""
+
+    __slots__ = ("cycle", "state", "_intentions", "controls", "done", "reason")
+
+    def __init__(self, cycle: int, state: BeliefState, intentions, controls, *, done=False, reason=None) -> None:
+        self.cycle = cycle
+        self.state = state  # the BeliefState the cycle planned from (percepts included)
+        self._intentions = intentions
+        self.controls: dict[tuple[object, str], float] = dict(controls)
+        self.done: bool = done  # this cycle ended the run
+        self.reason: str | None = reason  # why, when done
+
+    @property
+    def beliefs(self) -> dict[str, float]:
+        """Belief text -> veracity, in inference order."""
+        return {b.text(): b.veracity for b in self.state.all()}
+
+    @property
+    def intentions(self) -> list[str]:
+        return [i.text() for i in self._intentions]
+
+    def __repr__(self) -> str:
+        end = f", done: {self.reason}" if self.done else ""
+        return f"<cycle {self.cycle}: {len(self._intentions)} intentions, controls {self.controls}{end}>"
+
+
+@dataclass
+class _RunState:
+    """What the cycle carries from one step to the next."""
+
+    next_cycle: int = 0
+    collisions: int = 0
+    stuck: int = 0
+    last_truth: dict | None = None
+    used: dict[str, None] = field(default_factory=dict)  # skills executed, in first-use order
+    previous: dict[Intention, str] = field(default_factory=dict)  # last cycle's intentions
+
+
 class Agent:
     def __init__(
         self,
@@ -64,6 +108,8 @@ class Agent:
         self.observers: list = []  # callables given the cycle number at each perception
         self._failing_now: set = set()
         self._failing_before: set = set()
+        self._run = _RunState()
+        self.result: RunResult | None = None  # set by the cycle that ends the run
         self._compile()
 
     # ------------------------------------------------------------ compiled layers
@@ -96,82 +142,90 @@ class Agent:
 
     # ------------------------------------------------------------ the cycle
     def run(self) -> RunResult:
-        collisions = 0
-        stuck = 0
-        last_truth = None
-        used: dict[str, None] = {}
-        previous: dict[Intention, str] = {}
-        reason = "cycle limit"
-        achieved = False
-        state = None
-        for cycle in range(self.max_cycles + 1):
-            self.cycle = cycle
-            for observe in self.observers:
-                observe(cycle)
-            percepts = self.world.perceive()
-            state = self.inference.infer(percepts)
-            if self._achieved(state):
-                achieved, reason = True, "goals achieved"
-                self._intention_events(previous, [], [], state)
-                self._emit_cycle(state, {}, [])
-                break
-            if self.cycle == self.max_cycles:
-                self._emit_cycle(state, {}, [])
-                break
-            if self.world.out_of_fuel():
-                reason = "out of fuel"
-                self._emit_cycle(state, {}, [])
-                break
-            self._failing_before, self._failing_now = self._failing_now | self._failing_before, set()
-            planned, trees, state = self._plan(percepts, state)
-            self._failing_before = self._failing_now
-            # §3.3, first principle: an intention whose affordance is 0 does not execute
-            intentions = [i for i in planned if self.processor.skills[i.skill].affordance(i, state) > 0.0]
-            controls = self.processor.controls(intentions, state)
-            self._intention_events(previous, intentions, trees, state)
-            previous = {i: i.text() for i in intentions}
-            for i in intentions:
-                used.setdefault(i.skill, None)
-            self._emit_cycle(state, controls, intentions)
-            if self.reporter:
-                self.reporter.cycle(self.cycle, state, intentions, controls)
-            truth = self.world.truth()
-            idle = not intentions or all(abs(v) < 1e-9 for v in controls.values()) or truth == last_truth
-            last_truth = truth
-            if idle:
-                stuck += 1
-                if stuck >= STUCK_CYCLES:
-                    reason = "stuck: no intention can make progress"
-                    break
-            else:
-                stuck = 0
-            self.world.act(controls)
-            for event in self.world.step():
-                if event.kind == "collision":
-                    collisions += 1
-                    self.trace.emit("collision", cycle=self.cycle, entities=list(event.entities))
-        result = RunResult(
+        """Step until the run ends (goals achieved, cycle limit, fuel, stuck)."""
+        while self.result is None:
+            self.step()
+        return self.result
+
+    def step(self) -> CycleRecord:
+        """One decision cycle: perceive, infer, plan, act, and let the world step.
+
+        The cycle that ends the run (goals achieved, cycle limit, out of fuel, stuck)
+        is returned like any other, with `.done` set; stepping after it is an error.
+        """
+        if self.result is not None:
+            raise RuntimeError(f"the run is over ({self.result.reason}); build a new agent to run again")
+        r = self._run
+        cycle = self.cycle = r.next_cycle
+        r.next_cycle += 1
+        for observe in self.observers:
+            observe(cycle)
+        percepts = self.world.perceive()
+        state = self.inference.infer(percepts)
+        if self._achieved(state):
+            self._intention_events(r.previous, [], [], state)
+            self._emit_cycle(state, {}, [])
+            return self._finish(state, {}, [], True, "goals achieved")
+        if self.cycle == self.max_cycles:
+            self._emit_cycle(state, {}, [])
+            return self._finish(state, {}, [], False, "cycle limit")
+        if self.world.out_of_fuel():
+            self._emit_cycle(state, {}, [])
+            return self._finish(state, {}, [], False, "out of fuel")
+        self._failing_before, self._failing_now = self._failing_now | self._failing_before, set()
+        planned, trees, state = self._plan(percepts, state)
+        self._failing_before = self._failing_now
+        # §3.3, first principle: an intention whose affordance is 0 does not execute
+        intentions = [i for i in planned if self.processor.skills[i.skill].affordance(i, state) > 0.0]
+        controls = self.processor.controls(intentions, state)
+        self._intention_events(r.previous, intentions, trees, state)
+        r.previous = {i: i.text() for i in intentions}
+        for i in intentions:
+            r.used.setdefault(i.skill, None)
+        self._emit_cycle(state, controls, intentions)
+        if self.reporter:
+            self.reporter.cycle(self.cycle, state, intentions, controls)
+        truth = self.world.truth()
+        idle = not intentions or all(abs(v) < 1e-9 for v in controls.values()) or truth == r.last_truth
+        r.last_truth = truth
+        if idle:
+            r.stuck += 1
+            if r.stuck >= STUCK_CYCLES:
+                return self._finish(state, controls, intentions, False, "stuck: no intention can make progress")
+        else:
+            r.stuck = 0
+        self.world.act(controls)
+        for event in self.world.step():
+            if event.kind == "collision":
+                r.collisions += 1
+                self.trace.emit("collision", cycle=self.cycle, entities=list(event.entities))
+        return CycleRecord(self.cycle, state, intentions, controls)
+
+    def _finish(self, state: BeliefState, controls, intentions, achieved: bool, reason: str) -> CycleRecord:
+        """The run ends on this cycle: build its result and emit the summary."""
+        r = self._run
+        result = self.result = RunResult(
             achieved=achieved,
             cycles=self.cycle,
             reason=reason,
-            collisions=collisions,
+            collisions=r.collisions,
             fuel=_fuel(self.world),
             learned_skills=[f.name for f in self.kb.learned if isinstance(f, ast.Skill)],
             learned_concepts=[f.name for f in self.kb.learned if isinstance(f, ast.Concept)],
-            intentions_used=list(used),
-            goals=[(g.text(), g.veracity(state)) for g in self.goals] if state else [],
+            intentions_used=list(r.used),
+            goals=[(g.text(), g.veracity(state)) for g in self.goals],
             failures=list(self.learner.failures) if self.learner else [],
         )
         self.trace.emit(
             "summary",
             achieved=achieved,
             cycles=result.cycles,
-            collisions=collisions,
+            collisions=r.collisions,
             reason=reason,
             fuel=result.fuel,
             learned={"skills": result.learned_skills, "concepts": result.learned_concepts},
         )
-        return result
+        return CycleRecord(self.cycle, state, intentions, controls, done=True, reason=reason)
 
     def _achieved(self, state: BeliefState) -> bool:
         return all(g.veracity(state) >= self.threshold for g in self.goals)
