@@ -194,7 +194,21 @@ def sweep(family, count, seed, workers, scheduler, output, kb_paths, no_learn, m
         table.add_row("instances with collisions", str(stats["with_collisions"]))
         table.add_row("mean cycles", f"{stats['mean_cycles']:.1f}")
         table.add_row("mean learned skills", f"{stats['mean_learned_skills']:.2f}")
+        gaps = stats["clearance"]
+        if gaps["instances"]:
+            share = 100 * gaps["at_least_margin"] / gaps["instances"]
+            table.add_row(
+                "closest approach (min / 1% / median)", f"{gaps['min']:.4f} / {gaps['p01']:.4f} / {gaps['median']:.4f}"
+            )
+            table.add_row(
+                f"instances keeping ≥ {sweeping.MARGIN} clear",
+                f"{gaps['at_least_margin']} / {gaps['instances']} ({share:.1f}%)",
+            )
         table.add_row("cpu seconds", f"{stats['wall_s']:.1f}")
+        table.add_row(
+            "slowest instance",
+            f"seed {stats['slowest']}: {stats['slowest_wall_s']:.1f} s (median {stats['median_wall_s']:.2f} s)",
+        )
         if output:
             table.add_row("results", str(Path(output) / "results.csv"))
             table.add_row("failing instances", f"{len(written)} in {Path(output) / 'failures'}" if written else "none")

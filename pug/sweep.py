@@ -194,9 +194,19 @@ def _on_dask(spec: Spec, parts, address: str, progress) -> list[dict]:
 # ---------------------------------------------------------------- output
 
 
+MARGIN = 0.05  # the clearance (surface to surface) a plan should keep wherever gaps allow
+
+
+def _quantile(values: list[float], q: float) -> float:
+    """The q-quantile of sorted values by the nearest rank (no interpolation: a real row)."""
+    return values[min(len(values) - 1, max(0, math.ceil(q * len(values)) - 1))]
+
+
 def summary(rows: list[dict]) -> dict:
     n = len(rows)
     achieved = sum(r["achieved"] for r in rows)
+    gaps = sorted(r["min_clearance"] for r in rows if r["min_clearance"] is not None)
+    walls = sorted(r["wall_s"] for r in rows)
     return {
         "instances": n,
         "achieved": achieved,
@@ -206,6 +216,17 @@ def summary(rows: list[dict]) -> dict:
         "mean_cycles": sum(r["cycles"] for r in rows) / n if n else 0.0,
         "mean_learned_skills": sum(r["learned_skills"] for r in rows) / n if n else 0.0,
         "wall_s": sum(r["wall_s"] for r in rows),
+        # the closest approach to an obstacle over each instance's run, across instances
+        "clearance": {
+            "instances": len(gaps),
+            "min": gaps[0] if gaps else None,
+            "p01": _quantile(gaps, 0.01) if gaps else None,
+            "median": _quantile(gaps, 0.5) if gaps else None,
+            "at_least_margin": sum(g >= MARGIN for g in gaps),
+        },
+        "median_wall_s": _quantile(walls, 0.5) if walls else 0.0,
+        "slowest": max(rows, key=lambda r: r["wall_s"])["seed"] if rows else None,
+        "slowest_wall_s": walls[-1] if walls else 0.0,
     }
 
 

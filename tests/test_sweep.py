@@ -137,3 +137,60 @@ def test_sweep_of_a_file_without_a_family(tmp_path):
     r = CliRunner().invoke(main, ["sweep", str(bundled("scenarios/approach.pug")), "--n", "1"])
     assert r.exit_code == 2
     assert "error: this file defines no (family ...)" in r.output
+
+
+def _circles(scenario):
+    return [(e.get("x").value, e.get("y").value, e.get("radius").value, e.get("id").name) for e in scenario.entities]
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_clutter_instances_have_4_to_8_obstacles_with_gaps_the_robot_fits(seed):
+    import math
+
+    scenario = _family("clutter").instance(seed)
+    circles = _circles(scenario)
+    obstacles = [c for c in circles if c[3].startswith("B")]
+    assert 4 <= len(obstacles) <= 8
+    assert all(0.2 <= r <= 0.5 for _, _, r, _ in obstacles)
+    for k, (x1, y1, r1, _) in enumerate(circles):
+        for x2, y2, r2, _ in circles[k + 1 :]:
+            assert math.hypot(x1 - x2, y1 - y2) - r1 - r2 >= 0.5 > 2 * 0.15
+
+
+def test_clutter_start_headings_cover_every_direction():
+    headings = [_family("clutter").instance(s).entities[0].get("heading").value for s in range(200)]
+    assert min(headings) < -150 and max(headings) > 150
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_corridor_instances_wall_off_the_target_but_for_one_opening(seed):
+    scenario = _family("corridor").instance(seed)
+    robot, target, *posts = _circles(scenario)
+    xs = {x for x, _, _, _ in posts}
+    assert len(xs) == 1 and robot[0] < xs.pop() < target[0]  # one wall between robot and target
+    spans = sorted((y - r, y + r) for _, y, r, _ in posts)
+    assert spans[0][0] <= 0.0 + 1e-6 and spans[-1][1] >= 9.4  # from the bottom to the top
+    gaps = [b[0] - a[1] for a, b in zip(spans, spans[1:], strict=False)]
+    wide = [g for g in gaps if g > 0.3]  # the robot is 0.3 across
+    assert len(wide) == 1 and 0.7 - 1e-5 <= wide[0] <= 1.0 + 1e-5
+    assert 10.0 - spans[-1][1] < 0.3  # no way round the top either
+
+
+def test_sweep_summary_reports_the_clearance_distribution_and_the_slowest_instance():
+    from pug.sweep import summary
+
+    rows = [
+        {
+            "achieved": True,
+            "collisions": 0,
+            "cycles": 10,
+            "learned_skills": 1,
+            "wall_s": w,
+            "seed": s,
+            "min_clearance": g,
+        }
+        for s, (w, g) in enumerate([(1.0, 0.2), (3.0, 0.01), (2.0, None), (1.5, 0.07)])
+    ]
+    stats = summary(rows)
+    assert stats["clearance"] == {"instances": 3, "min": 0.01, "p01": 0.01, "median": 0.07, "at_least_margin": 2}
+    assert stats["slowest"] == 1 and stats["slowest_wall_s"] == 3.0 and stats["median_wall_s"] == 1.5
