@@ -60,12 +60,17 @@ class PugError(Exception):
         return None
 
 
-class PugErrors(Exception):
-    """Several user errors found in one pass, reported together."""
+class PugErrors(PugError):
+    """Several user errors found in one pass, reported together. A PugError itself, so
+    one `except PugError` catches every user error (the Python API promises that)."""
 
     def __init__(self, errors: list[PugError]) -> None:
-        super().__init__(f"{len(errors)} error(s)")
+        first = errors[0] if errors else None
+        super().__init__(first.span if first else None, f"{len(errors)} error(s)")
         self.errors = errors
+
+    def __str__(self) -> str:
+        return "\n".join(f"{e.span or 'unknown location'}: error: {e.message}" for e in self.errors)
 
     def render(self, sources: dict[str, str] | None = None) -> str:
         return "\n".join(e.render(sources) for e in self.errors)

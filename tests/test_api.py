@@ -1,44 +1,182 @@
-"""The decision cycle stepped one cycle at a time: `Agent.step()` records, and
-`Agent.run()` as a loop over it."""
+"""The public Python API (CONTRACT §7, docs/api.md), used only as a user would:
+`import pug`, a world written here in Python, knowledge written in .pug."""
 
 from __future__ import annotations
 
+import inspect
+import random
+from pathlib import Path
+
 import pytest
-from conftest import ROVER_SKILLS, SCENARIOS
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from pug.session import make_session
+import pug
+
+DOCS = Path(__file__).resolve().parent.parent / "docs" / "api.md"
+
+# The drone example of docs/api.md, word for word (test_the_docs_show_this_example).
+DRONE_PUG = """\
+;;; A drone on a vertical line must climb to a pad's altitude (docs/api.md).
+(control drone ^climb :max 1.0)  ; full power climbs 0.2 m a cycle
+
+(process (fly ?d)
+  :elements ((drone ^id ?d ^climb ?c))
+  :changes ((drone ^id ?d ^altitude (* 0.2 ?c))))
+
+;; 1 within 5 cm of the pad's altitude, falling linearly to 0 ten metres away.
+(concept (drone-at ^id (?d ?p) ^gap ?g)
+  :elements ((drone ^id ?d ^altitude ?z) (pad ^id ?p ^altitude ?h))
+  :binds ((?g (abs (- ?h ?z))))
+  :veracity (cond ((<= ?g 0.05) 1.0) ((>= ?g 10.0) 0.0) (t (- 1.0 (/ (- ?g 0.05) 9.95)))))
+
+(motive (drone-at ^id (?d ?p))
+  :function 10.0
+  :type achievement)
+
+(scenario climb
+  :world process
+  :entities ((drone ^id D1 ^altitude 0.0) (pad ^id P1 ^altitude 12.0))
+  :goals ((drone-at ^id (D1 P1)))
+  :max-cycles 500)
+"""
 
 
-def session(name="approach", **kw):
-    return make_session(SCENARIOS / f"{name}.pug", [ROVER_SKILLS], learn=False, **kw)
+class Drone(pug.World):
+    """A drone on a vertical line. ^climb in [-1, 1] lifts it 0.2 m a cycle at full
+    power; gusts push it up or down by up to 1 cm; the ground stops it."""
+
+    def __init__(self, pad=12.0, seed=0):
+        self.pad = pad
+        self.rng = random.Random(seed)
+        self.reset()
+
+    def reset(self):
+        self.altitude, self.climb = 0.0, 0.0
+
+    def perceive(self):
+        return {
+            "drone": [{"id": "D1", "altitude": self.altitude, "climb": self.climb}],
+            "pad": [{"id": "P1", "altitude": self.pad}],
+        }
+
+    def act(self, controls):
+        self.climb = max(-1.0, min(1.0, controls.get(("D1", "climb"), 0.0)))
+
+    def step(self):
+        gust = self.rng.uniform(-0.01, 0.01)
+        self.altitude = max(0.0, self.altitude + 0.2 * self.climb + gust)
 
 
-def test_stepping_by_hand_gives_the_same_result_as_run():
-    whole = session().agent.run()
-    agent = session().agent
-    records = []
-    while agent.result is None:
-        records.append(agent.step())
-    assert agent.result == whole
-    assert [r.cycle for r in records] == list(range(whole.cycles + 1))
-    assert [r.done for r in records] == [False] * whole.cycles + [True]
-    assert records[-1].reason == whole.reason == "goals achieved"
+@pytest.fixture
+def drone_file(tmp_path):
+    path = tmp_path / "drone.pug"
+    path.write_text(DRONE_PUG, encoding="utf-8")
+    return path
 
 
-def test_a_record_holds_beliefs_intentions_and_controls():
-    agent = session().agent
+def test_a_world_written_in_python_is_learned_from_scratch(drone_file):
+    kb = pug.load(drone_file)
+    world = Drone(pad=12.0)
+    agent = pug.Agent(kb, world=world)  # the file's only scenario; learning on
     first = agent.step()
-    assert first.cycle == 0 and not first.done
+    assert first.cycle == 0
+    assert first.intentions == ["(climb-plus-to-drone-at D1 P1)"]  # learned at cycle 0
+    assert first.controls == {("D1", "climb"): 1.0}  # veracity 0, ten metres away: full power
+    assert first.beliefs["(drone-at ^id (D1 P1))"] == 0.0
+    result = agent.run()
+    assert result.achieved and result.reason == "goals achieved"
+    assert result.learned_skills == ["climb-plus-to-drone-at"]
+    assert result.learned_concepts == ["affords-climb-plus-to-drone-at"]
+    assert abs(world.altitude - 12.0) <= 0.15 + 0.01  # veracity 0.99, plus a gust
+    assert result.cycles < 500
+    assert "(skill (climb-plus-to-drone-at ?d ?p)" in agent.learned_source()
+
+
+def test_what_one_agent_learned_serves_the_next(drone_file):
+    kb = pug.load(drone_file)
+    pug.Agent(kb, world=Drone(seed=1)).run()
+    again = pug.Agent(kb, world=Drone(seed=2), learn=False).run()
+    assert again.achieved and again.learned_skills == ["climb-plus-to-drone-at"]  # kb's learned forms
+    assert len(kb.learned) == 2  # nothing new
+
+
+@settings(max_examples=6, deadline=None)
+@given(pad=st.floats(0.5, 20.0), seed=st.integers(0, 10**6))
+def test_the_drone_reaches_any_pad_it_can(tmp_path_factory, pad, seed):
+    path = tmp_path_factory.mktemp("drone") / "drone.pug"
+    path.write_text(DRONE_PUG, encoding="utf-8")
+    world = Drone(pad=pad, seed=seed)
+    agent = pug.Agent(pug.load(path), world=world)
+    while not agent.done:
+        record = agent.step()
+        assert all(-1.0 <= v <= 1.0 for v in record.controls.values())  # clamped to :max
+    assert agent.result.achieved
+    assert abs(world.altitude - pad) <= 0.15 + 0.01
+
+
+def test_the_scenarios_own_world_when_none_is_given():
+    kb = pug.load(pug.bundled("scenarios/approach.pug"), pug.bundled("kb/rover-skills.pug"))
+    agent = pug.Agent(kb, scenario="approach", learn=False)
+    first = agent.step()
     assert first.beliefs["(robot-at ^id (R1 O1))"] == pytest.approx(0.755)
     assert first.intentions == ["(move-to R1 O1)"]
     # the control rule S x M x (1 - V): +1 x 0.1 x (1 - 0.755)
     assert first.controls == {("R1", "move-rate"): pytest.approx(0.0245)}
-    assert agent.step().cycle == 1
+    records = [first]
+    while not agent.done:
+        records.append(agent.step())
+    assert [r.cycle for r in records] == list(range(agent.result.cycles + 1))
+    assert [r.done for r in records] == [False] * agent.result.cycles + [True]
+    assert agent.result.achieved and agent.result.cycles == 319  # docs/architecture.md
+    assert pug.Agent(kb, scenario="approach", learn=False).run() == agent.result
 
 
-def test_stepping_after_the_end_is_an_error():
-    agent = session(max_cycles=3).agent
+def test_stepping_after_the_end_is_a_user_error():
+    kb = pug.load(pug.bundled("scenarios/approach.pug"))
+    agent = pug.Agent(kb, learn=False, max_cycles=3)
     result = agent.run()
-    assert (result.cycles, result.reason) == (3, "cycle limit")
-    with pytest.raises(RuntimeError, match="over"):
+    assert not result.achieved
+    with pytest.raises(pug.PugError, match="the run is over"):
         agent.step()
+
+
+def test_mistakes_are_pug_errors(drone_file, tmp_path):
+    with pytest.raises(pug.PugError) as missing:
+        pug.load(tmp_path / "nowhere.pug")
+    assert "nowhere.pug:1:1: error: cannot read file" in str(missing.value)
+    broken = tmp_path / "broken.pug"
+    broken.write_text("(concept (x ^id ?a)\n  :elements ((y ^id ?a))\n", encoding="utf-8")
+    with pytest.raises(pug.PugError) as syntax:
+        pug.load(broken)
+    assert syntax.value.span.file.endswith("broken.pug")
+    kb = pug.load(drone_file)
+    with pytest.raises(pug.PugError, match="did you mean 'climb'"):
+        pug.Agent(kb, scenario="climbs", world=Drone())
+    two = pug.load(pug.bundled("scenarios/approach.pug"), pug.bundled("scenarios/turn-and-approach.pug"))
+    with pytest.raises(pug.PugError, match="several scenarios"):
+        pug.Agent(two)
+
+
+class _Broken(Drone):
+    def perceive(self):
+        return [("D1", self.altitude)]
+
+
+def test_a_world_that_returns_bad_percepts_is_told_so(drone_file):
+    agent = pug.Agent(pug.load(drone_file), world=_Broken())
+    with pytest.raises(pug.PugError, match=r"_Broken.perceive\(\) must return"):
+        agent.step()
+
+    class Blind:
+        def perceive(self):
+            return {}
+
+    with pytest.raises(pug.PugError, match=r"Blind has no act\(\)"):
+        pug.Agent(pug.load(drone_file), world=Blind())
+
+
+def test_the_docs_show_this_example():
+    text = DOCS.read_text(encoding="utf-8")
+    assert DRONE_PUG in text
+    assert inspect.getsource(Drone) in text

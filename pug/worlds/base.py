@@ -1,4 +1,4 @@
-"""The interface every world offers the decision cycle."""
+"""The interface every world offers the decision cycle (pug.World for users' worlds)."""
 
 from __future__ import annotations
 
@@ -16,25 +16,35 @@ class WorldEvent:
 
 
 class World(Protocol):
-    def reset(self) -> None: ...
+    """What a world offers the decision cycle; `pug.World` for worlds written in Python.
+
+    A world must have perceive(), act() and step(); reset() and truth() are optional
+    (rover2d and process also have out_of_fuel() and `history`). A user's world may
+    subclass this protocol to inherit the optional methods' defaults, or simply have the
+    methods (it is checked by shape, not by type).
+    """
 
     def perceive(self) -> Percepts:
-        """What the agent sees now (fresh dicts it may keep)."""
+        """What the agent sees now: {entity type: [{"id": ..., attribute: value, ...}]}.
+        Return fresh dicts; the agent may keep them."""
         ...
 
     def act(self, controls: Controls) -> None:
-        """Set control attributes for the next step."""
+        """The controls for the next step, {(entity id, attribute): value}. A declared
+        control the agent does not command this cycle is absent (treat it as 0)."""
         ...
 
-    def step(self) -> list[WorldEvent]:
-        """Advance one cycle; report events such as collisions."""
+    def step(self) -> list[WorldEvent] | None:
+        """Advance one cycle; may return events such as collisions."""
         ...
 
-    def truth(self) -> dict[object, dict]:
-        """Ground-truth entities for the trace: id -> attributes."""
-        ...
+    def reset(self) -> None:
+        """Optional: back to the initial state. The agent calls it once, when built."""
 
-    def out_of_fuel(self) -> bool: ...
+    def truth(self) -> dict[object, dict] | None:
+        """Optional: ground-truth entities for the trace, id -> attributes. Without it
+        (None), the trace shows what the agent perceived."""
+        return None
 
 
 def entity_rows(entities) -> list[tuple[str, dict]]:

@@ -1,0 +1,220 @@
+"""The public Python API (CONTRACT §7, docs/api.md): load knowledge, build an agent for
+a scenario in its own world or in a world written in Python, step it or run it.
+
+    kb = pug.load("drone.pug")
+    agent = pug.Agent(kb, scenario="climb", world=MyWorld())
+    record = agent.step()        # one decision cycle
+    result = agent.run()         # to the end of the run
+
+Every mistake a user can make raises `pug.PugError` (with a position when it lies in a
+.pug text). A user's world is wrapped in `_UserWorld`, which checks what it returns and
+supplies what the decision cycle needs beyond the `pug.World` protocol.
+"""
+
+from __future__ import annotations
+
+import numbers
+from pathlib import Path
+
+from pug.agent import Agent as _Agent
+from pug.agent import CycleRecord, RunResult
+from pug.errors import PugError, PugErrors, Span
+from pug.memory import KnowledgeBase
+from pug.syntax import ast
+from pug.syntax.loader import Loader
+from pug.trace import Trace
+from pug.worlds import WORLDS
+from pug.worlds.base import WorldEvent
+
+__all__ = ["load", "Agent", "CycleRecord", "RunResult", "KnowledgeBase"]
+
+
+def load(*paths: str | Path) -> KnowledgeBase:
+    """Load .pug files (knowledge and scenarios) into one knowledge base, following
+    includes. Raises PugError (a PugErrors holding every error found)."""
+    if not paths:
+        raise PugError(None, "pug.load needs at least one .pug file")
+    loader = Loader()
+    for path in paths:
+        loader.load(path)
+    if loader.errors:
+        raise PugErrors(loader.errors)
+    return loader.kb
+
+
+class Agent:
+    """A PUG/L agent pursuing one scenario's goals in a world.
+
+    kb        a knowledge base from `pug.load`. Learning adds to it, so a second agent
+              built on the same kb starts with what the first one learned (load again
+              for a fresh start).
+    scenario  a scenario's name in kb, or None when kb holds exactly one.
+    world     an object implementing `pug.World`, or None for the scenario's own
+              :world (rover2d, process). With a world of your own, the scenario gives
+              the goals, :max-cycles and :threshold; its :entities are not used.
+    learn     learn skills and affordance concepts at retrieval failures (paper §4).
+    max_cycles  overrides the scenario's :max-cycles.
+    trace     a text stream to write the CONTRACT §5 trace to (JSON lines).
+    """
+
+    def __init__(
+        self,
+        kb: KnowledgeBase,
+        scenario: str | None = None,
+        world=None,
+        learn: bool = True,
+        *,
+        max_cycles: int | None = None,
+        trace=None,
+    ) -> None:
+        if not isinstance(kb, KnowledgeBase):
+            raise PugError(None, f"pug.Agent needs a knowledge base from pug.load(...), not {type(kb).__name__}")
+        self.kb = kb
+        self.scenario: ast.Scenario = _pick_scenario(kb, scenario)
+        if world is None:
+            if self.scenario.world not in WORLDS:
+                raise PugError(
+                    self.scenario.world_span or self.scenario.span,
+                    f"unknown world '{self.scenario.world}'; known: {', '.join(WORLDS)} (or pass world=...)",
+                    source=_source(kb, self.scenario.span),
+                )
+            self.world = WORLDS[self.scenario.world](self.scenario, kb)
+            inner = self.world
+        else:
+            self.world = world
+            inner = _UserWorld(world)
+        if max_cycles is not None and (not isinstance(max_cycles, int) or max_cycles < 1):
+            raise PugError(None, f"max_cycles must be a positive integer, not {max_cycles!r}")
+        tracer = Trace(trace)
+        learner = None
+        if learn:
+            from pug.learn import Learner  # sympy and the learner only when learning
+
+            learner = Learner(kb, scenario=self.scenario.name, trace=tracer)
+        self._agent = _Agent(kb, self.scenario, inner, learner=learner, trace=tracer, max_cycles=max_cycles)
+
+    def step(self) -> CycleRecord:
+        """One decision cycle: .cycle, .beliefs {text: veracity}, .intentions [text],
+        .controls {(entity id, attribute): value}; .done on the cycle that ends the run."""
+        if self._agent.result is not None:
+            raise PugError(None, f"the run is over ({self._agent.result.reason}); build a new pug.Agent to run again")
+        return self._agent.step()
+
+    def run(self) -> RunResult:
+        """Step to the end of the run: .achieved, .cycles, .reason, .learned_skills,
+        .learned_concepts (and .collisions, .fuel, .goals, .failures)."""
+        return self._agent.run()
+
+    @property
+    def cycle(self) -> int:
+        """The number of the last cycle stepped (0 before and on the first)."""
+        return self._agent.cycle
+
+    @property
+    def result(self) -> RunResult | None:
+        """The run's result once it has ended, else None."""
+        return self._agent.result
+
+    @property
+    def done(self) -> bool:
+        return self._agent.result is not None
+
+    def learned_source(self) -> str:
+        """Everything learned so far, as .pug source (what `pug learn` prints)."""
+        from pug.syntax.printer import print_form
+
+        return "\n\n".join(print_form(f) for f in self.kb.learned) + ("\n" if self.kb.learned else "")
+
+
+def _pick_scenario(kb: KnowledgeBase, name: str | None) -> ast.Scenario:
+    if name is not None:
+        if name in kb.scenarios:
+            return kb.scenarios[name]
+        from pug.errors import did_you_mean
+
+        known = ", ".join(kb.scenarios) or "none"
+        raise PugError(
+            None, f"no scenario '{name}' in the loaded files{did_you_mean(name, kb.scenarios)}; known: {known}"
+        )
+    if len(kb.scenarios) == 1:
+        return next(iter(kb.scenarios.values()))
+    if not kb.scenarios:
+        raise PugError(Span(kb.files[0], 1, 1) if kb.files else None, "the loaded files define no (scenario ...)")
+    raise PugError(
+        None, f"the loaded files define several scenarios ({', '.join(kb.scenarios)}); name one: scenario=..."
+    )
+
+
+def _source(kb: KnowledgeBase, span: Span | None) -> str | None:
+    return kb.sources.get(span.file) if span is not None else None
+
+
+class _UserWorld:
+    """A user's `pug.World` as the decision cycle uses it: percepts checked and their
+    numbers made plain floats, step() events optional, truth() and out_of_fuel()
+    supplied when the world has none."""
+
+    def __init__(self, world) -> None:
+        for method in ("perceive", "act", "step"):
+            if not callable(getattr(world, method, None)):
+                raise PugError(None, f"the world {type(world).__name__} has no {method}() method (see pug.World)")
+        self.world = world
+        self.name = type(world).__name__
+        self._last: dict = {}
+        reset = getattr(world, "reset", None)
+        if callable(reset):
+            reset()
+
+    def perceive(self):
+        percepts = self.world.perceive()
+        if not isinstance(percepts, dict):
+            raise PugError(
+                None,
+                f"{self.name}.perceive() must return {{type: [{{'id': ..., attr: value}}]}}, not {type(percepts).__name__}",
+            )
+        out: dict[str, list[dict]] = {}
+        for etype, rows in percepts.items():
+            if not isinstance(etype, str) or not isinstance(rows, (list, tuple)):
+                raise PugError(
+                    None, f"{self.name}.perceive(): each entry must be type name -> list of entities ({etype!r})"
+                )
+            kept = []
+            for row in rows:
+                if not isinstance(row, dict) or "id" not in row:
+                    raise PugError(
+                        None, f"{self.name}.perceive(): every {etype} entity must be a dict with an 'id' ({row!r})"
+                    )
+                kept.append({str(k): _plain(v) for k, v in row.items()})
+            out[etype] = kept
+        self._last = out
+        return out
+
+    def act(self, controls) -> None:
+        self.world.act(dict(controls))
+
+    def step(self) -> list[WorldEvent]:
+        events = self.world.step()
+        return [e for e in events if isinstance(e, WorldEvent)] if events else []
+
+    def truth(self) -> dict:
+        truth = getattr(self.world, "truth", None)
+        found = truth() if callable(truth) else None
+        if found is not None:
+            return found
+        # no ground truth of its own: what the agent last perceived
+        return {row["id"]: {k: v for k, v in row.items() if k != "id"} for rows in self._last.values() for row in rows}
+
+    def out_of_fuel(self) -> bool:
+        check = getattr(self.world, "out_of_fuel", None)
+        return bool(check()) if callable(check) else False
+
+
+def _plain(v):
+    """numpy scalars and other Real numbers as Python floats (JSON, speed); the rest as is."""
+    if isinstance(v, (bool, int, float, str)):
+        return v
+    if isinstance(v, numbers.Real):
+        return float(v)
+    if isinstance(v, list):
+        return tuple(v)
+    return v
