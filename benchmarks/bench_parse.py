@@ -7,8 +7,9 @@ Table 2 of the paper), each with unique names: a concept like robot-at, an affor
 concept like affords-move-to, a skill like move-to, a process like move-wrt-object and
 a motive like robot-at's. The run times the same path as `pug check FILE` (reading,
 building the AST, loading the knowledge base, semantic checks) and prints the seconds;
-the target is under 2 s. Each repeat runs in a fresh process, so every figure includes
-building the scanner from the grammar, as a `pug check` run does.
+the target is under 2 s (and under 0.1 s for 100 structures). It prints the CPU time as well,
+which a busy machine does not inflate. Each repeat runs in a fresh process, so every figure includes
+building the Lark parser from the grammar, as a `pug check` run does.
 """
 
 from __future__ import annotations
@@ -72,16 +73,18 @@ def measure(path: str) -> dict:
     t0 = time.perf_counter()
     from pug.check import Checker
     from pug.syntax.loader import Loader
-    from pug.syntax.reader import _scanner
+    from pug.syntax.reader import parser
 
     t1 = time.perf_counter()
-    _scanner()  # the grammar's terminals, compiled once
+    c1 = time.process_time()
+    parser()  # the Lark parser, built once per process (its analysis cached by Lark)
     t2 = time.perf_counter()
     loader = Loader()
     loader.load(path)
     t3 = time.perf_counter()
     errors = loader.errors + Checker(loader.kb, loader.modules).run()
     t4 = time.perf_counter()
+    c4 = time.process_time()
     kb = loader.kb
     return {
         "import": t1 - t0,
@@ -89,6 +92,7 @@ def measure(path: str) -> dict:
         "load": t3 - t2,
         "check": t4 - t3,
         "total": t4 - t1,
+        "cpu": c4 - c1,
         "errors": len(errors),
         "forms": len(kb.concepts) + len(kb.skills) + len(kb.processes) + len(kb.motives),
     }
@@ -126,6 +130,8 @@ def main() -> None:
         f" + check {best['check']:.3f} s"
     )
     print(f"parse + load + check: {best['total']:.2f} s (best of {len(runs)}; target < 2 s)")
+    # on a shared machine the wall time includes waiting for a core; CPU time does not
+    print(f"CPU time of the same: {best['cpu']:.2f} s")
 
 
 if __name__ == "__main__":

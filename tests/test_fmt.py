@@ -17,7 +17,7 @@ from pug.session import bundled
 from pug.syntax import ast
 from pug.syntax.loader import parse_file, parse_text
 from pug.syntax.printer import number_text, print_form, print_forms, to_sexpr
-from pug.syntax.reader import grammar_terminals, grammar_text, read
+from pug.syntax.reader import parser, read
 from pug.syntax.sexpr import Atom
 
 BUNDLED = sorted([*bundled("kb").glob("*.pug"), *bundled("scenarios").glob("*.pug")])
@@ -191,7 +191,7 @@ def test_fmt_property_idempotent_keeps_comments_and_structure(text):
 
 # ---------------------------------------------------------------- generated ASTs
 
-_SYMBOL = re.compile(grammar_terminals(grammar_text())["SYMBOL"])
+_SYMBOL = re.compile(next(t.pattern.to_regexp() for t in parser().terminals if t.name == "SYMBOL"))
 _LOWER = "abcdefghijklmnopqrstuvwxyz"
 _NAME = st.builds(lambda a, b: a + b, st.sampled_from(_LOWER), st.text(_LOWER + "0123456789-", max_size=6))
 _SPECIAL = ["*dd", "*da", "<=", ">=", "+", "-", "/=", "robot-at", "$MISMATCH", "t", "target", "R1", "x2", "-x", "+y"]

@@ -11,9 +11,8 @@ from hypothesis import strategies as st
 
 from pug.errors import PugError, PugErrors, Span
 from pug.syntax import ast
-from pug.syntax.lark_reader import parser, read_lark
 from pug.syntax.loader import Loader, build_text, load, parse_file, parse_text
-from pug.syntax.reader import decode, grammar_terminals, grammar_text, read, read_all
+from pug.syntax.reader import decode, parser, read, read_all
 from pug.syntax.sexpr import Atom, SList
 
 
@@ -49,12 +48,11 @@ def test_the_grammar_is_lalr_and_strict():
     assert parser().options.strict
 
 
-def test_the_scanner_uses_the_grammars_own_terminals():
-    ours = grammar_terminals(grammar_text())
-    for terminal in parser().terminals:
-        if terminal.name == "WS":
-            continue
-        assert ours[terminal.name] == terminal.pattern.to_regexp().replace("\n", "\\n"), terminal.name
+def test_the_reader_is_lark_with_an_inline_transformer():
+    """No parse tree is built: the parser's result is already the S-expression models."""
+    assert parser().options.transformer is not None
+    items, _ = read("(a (b 1))")
+    assert isinstance(items[0], SList)
 
 
 # ---------------------------------------------------------------- tokens and spans
@@ -108,21 +106,45 @@ _PIECES = st.sampled_from(
 )  # fmt: skip
 
 
+def _text_of(node) -> str:
+    if isinstance(node, Atom):
+        return node.text
+    return "(" + " ".join(_text_of(i) for i in node.items) + ")"
+
+
+def _slice(text: str, span: Span) -> str:
+    lines = text.split("\n")
+    if span.line == span.end_line:
+        return lines[span.line - 1][span.column - 1 : span.end_column - 1]
+    parts = [lines[span.line - 1][span.column - 1 :], *lines[span.line : span.end_line - 1]]
+    return "\n".join([*parts, lines[span.end_line - 1][: span.end_column - 1]])
+
+
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(_PIECES, max_size=30).map("".join))
-def test_the_fast_reader_agrees_with_the_lark_grammar(text):
-    try:
-        expected = read_lark(text, "t.pug")
-    except PugError as exc:
-        result = read_all(text, "t.pug")
-        assert result.errors, "the grammar rejects this text but the reader accepts it"
-        if "never closed" not in exc.message:  # Lark reports an open list at the end of input
-            first = result.errors[0].span
-            assert (first.line, first.column) == (exc.span.line, exc.span.column)
-        return
-    items, comments = read(text, "t.pug")
-    assert dump(items) == dump(expected[0])
-    assert comments == expected[1]
+def test_reading_any_text_gives_spans_that_cover_exactly_their_text_or_positioned_errors(text):
+    result = read_all(text, "t.pug")
+    rows = text.split("\n")
+    for error in result.errors:  # never a crash; every error points into the text
+        assert 1 <= error.span.line <= len(rows)
+        assert 1 <= error.span.column <= len(rows[error.span.line - 1]) + 1
+    for node, _ in _walk(result.items):
+        if isinstance(node, Atom):
+            assert _slice(text, node.span) == node.text
+        else:
+            assert _slice(text, node.span)[0] == "(" and _slice(text, node.span)[-1] == ")"
+    for comment in result.comments:
+        assert rows[comment.line - 1][comment.column - 1 :].rstrip() == comment.text
+    if not result.errors:  # what was read, written out again, reads back the same
+        again = read(" ".join(_text_of(i) for i in result.items))[0]
+        assert again == result.items
+
+
+def _walk(items):
+    for item in items:
+        yield item, None
+        if isinstance(item, SList):
+            yield from _walk(item.items)
 
 
 # ---------------------------------------------------------------- syntax errors

@@ -1,34 +1,39 @@
 """The reader: .pug text -> S-expression models with positions, plus comments.
 
-The syntax is defined once, by ``grammars/pug.lark``. Its terminal regexes are
-compiled into one scanner and, since the structure above the tokens is only nested
-lists, a small stack machine builds them. This reads a 5,000-form file twenty times
-faster than Lark's own LALR parser, which is kept as the reference
-(`pug.syntax.lark_reader`); the test suite checks that both agree on generated text,
-spans and comments included.
+The syntax is defined once, by ``grammars/pug.lark``, and Lark reads it: an LALR(1)
+parser in strict mode (no two terminals can match the same text), built once per
+process (and its analysis cached on disk by Lark), with an inline transformer, so no
+parse tree is built: each list becomes an `SList` as the parser reduces it, its atoms
+made from the tokens, positions taken from the tokens themselves (no
+``propagate_positions``).
 
-The reader recovers from syntax errors at top-level form boundaries: a form holding a
-bad token or an unclosed list is dropped (and remembered, so later checks do not report
-its name as undefined) and reading goes on, so `pug check` reports every error of a
-file in one run. `read` keeps the simple contract: it raises the first error.
+Reading recovers from syntax errors at top-level form boundaries, so `pug check`
+reports every error of a file in one run: a top-level form holding a bad token is left
+out (and remembered in `dropped`, so later checks do not report its name as undefined);
+an unbalanced ')' at the top level is skipped; a list never closed is reported where it
+opens, and then a '(' at column 1 followed by a form keyword is taken as the start of
+the next form (the form before it is the one never closed). `read` keeps the simple
+contract: it raises the first error.
 """
 
 from __future__ import annotations
 
 import re
+import threading
 from dataclasses import dataclass, field
 from functools import lru_cache
 
+from lark import Lark, Token, Transformer
+from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedToken
+from lark.utils import TextSlice
+
 from pug.errors import PugError, Span
 from pug.resources import bundled
-from pug.syntax import ast
+from pug.syntax.ast import FORM_KEYWORDS
 from pug.syntax.sexpr import Atom, Comment, SExpr, SList
 
-FORM_KEYWORDS = frozenset(ast.FORM_KEYWORDS)
-
-_UNCLOSED = "unbalanced '(': this list is never closed"
-_WS = " \t\f\r\n"  # the grammar's WS terminal (common.WS)
-_DELIMITERS = set(_WS) | set('()";')
+UNCLOSED = "unbalanced '(': this list is never closed"
+_DELIMITERS = frozenset(' \t\f\r\n()";')
 
 # grammar terminal -> atom kind
 _KINDS = {
@@ -39,6 +44,12 @@ _KINDS = {
     "KEYWORD": "keyword",
     "SYMBOL": "symbol",
 }
+
+# After a list left open, the next form starts at a '(' in column 1 followed by a form
+# keyword. Strings end on their line and comments run to it, so a line's first character
+# is never inside either: this finds real parentheses only.
+_KEYWORDS = "|".join(map(re.escape, FORM_KEYWORDS))
+_FORM_START = re.compile(rf"^\((?:{_KEYWORDS})(?=[\s()\";]|$)", re.MULTILINE)
 
 
 def decode(data: bytes, file: str) -> str:
@@ -64,41 +75,68 @@ def _column(data: bytes, at: int) -> int:
     return len(data[start:at].decode("utf-8", errors="replace")) + 1
 
 
-# ---------------------------------------------------------------- the grammar
+# ---------------------------------------------------------------- the parser
 
 
 def grammar_text() -> str:
     return bundled("grammars/pug.lark").read_text(encoding="utf-8")
 
 
-_TERMINAL_LINE = re.compile(r"^([A-Z_][A-Z0-9_]*)(?:\.-?\d+)?[ \t]*:[ \t]*/(.*)/([imslux]*)[ \t]*$", re.MULTILINE)
+class _Build(Transformer):
+    """Called by the parser at each reduction (Lark's inline transformer): tokens -> atoms,
+    lists -> SList, with spans in the file being read."""
+
+    __visit_tokens__ = False  # atoms are made in `list`, not by a callback per token
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.file = "<string>"
+
+    def open(self, children):
+        # [LPAR] starts a list; [the list so far, item] adds an item to it
+        if len(children) == 1:
+            return children
+        acc, item = children
+        if item.__class__ is not SList:
+            item = Atom(
+                _KINDS[item.type], item.value, Span(self.file, item.line, item.column, item.end_line, item.end_column)
+            )
+        acc.append(item)
+        return acc
+
+    def list(self, children):
+        acc, rpar = children
+        lpar = acc[0]
+        return SList(tuple(acc[1:]), Span(self.file, lpar.line, lpar.column, rpar.end_line, rpar.end_column))
+
+    def start(self, children):
+        return tuple(c if c.__class__ is SList else _atom(c) for c in children)
 
 
-def grammar_terminals(grammar: str) -> dict[str, str]:
-    """The regex terminals of the grammar (``NAME: /regex/``), as Lark compiles them.
-    Reading them directly skips building a Lark parser (a quarter of a second, most of
-    it spent checking Lark's own meta-grammar); the test suite checks that the result
-    equals what Lark itself makes of the grammar."""
-    out = {}
-    for name, body, flags in _TERMINAL_LINE.findall(grammar):
-        body = body.replace("\\/", "/")
-        out[name] = f"(?{flags}:{body})" if flags else body
-    out["LPAR"], out["RPAR"] = r"\(", r"\)"  # the anonymous "(" and ")" of rule `list`
-    return out
+_build = _Build()
+_lock = threading.Lock()  # one read at a time uses the shared transformer and collector
+_comments: list[Comment] = []  # the comments of the read in progress
+
+
+def _keep_comment(token: Token) -> None:
+    _comments.append(Comment(token.line, token.column, token.value.rstrip()))
 
 
 @lru_cache(maxsize=1)
-def _scanner() -> re.Pattern:
-    """One regex of the grammar's terminals, each a named group."""
-    terminals = grammar_terminals(grammar_text())
-    names = ["LPAR", "RPAR", "COMMENT", *_KINDS]
-    missing = [n for n in names if n not in terminals]
-    if missing:  # the grammar and this module must agree
-        raise RuntimeError(f"grammar lacks terminals {missing}")
-    return re.compile("|".join(f"(?P<{n}>{terminals[n]})" for n in names))
+def parser() -> Lark:
+    """The one parser, built once per process; Lark caches its grammar analysis on disk."""
+    return Lark(
+        grammar_text(),
+        parser="lalr",
+        lexer="basic",
+        strict=True,
+        transformer=_build,
+        lexer_callbacks={"COMMENT": _keep_comment},
+        cache=True,
+    )
 
 
-# ---------------------------------------------------------------- the fast reader
+# ---------------------------------------------------------------- reading
 
 
 @dataclass
@@ -122,121 +160,154 @@ def read(text: str, file: str = "<string>") -> tuple[tuple[SExpr, ...], tuple[Co
 
 
 def read_all(text: str, file: str = "<string>") -> ReadResult:
-    """Parse text, recovering from syntax errors at top-level form boundaries.
+    """Parse text, recovering from syntax errors at top-level form boundaries."""
+    with _lock:
+        _build.file = file
+        _comments.clear()
+        try:
+            return _Reading(text, file).run()
+        finally:
+            _comments.clear()
 
-    A list left open swallows the rest of the file; when that happens the text is read
-    again taking a '(' at column 1 followed by a form keyword as the start of a new form
-    (the form before it is the one never closed), so later forms are still checked."""
-    result = _Reader(text, file, False).run()
-    if any(e.message == _UNCLOSED for e in result.errors):
-        result = _Reader(text, file, True).run()
-    return result
 
-
-class _Reader:
-    def __init__(self, text: str, file: str, split_forms: bool) -> None:
-        self.split_forms = split_forms
+class _Reading:
+    def __init__(self, text: str, file: str) -> None:
         self.text = text
         self.file = file
+        self.items: list[SExpr] = []
         self.errors: list[PugError] = []
         self.dropped: list[SList] = []
+        self.comments: list[Comment] = []
+        self.broken: set[tuple[int, int]] = set()  # (line, column) of top-level forms with a bad token
 
     def error(self, line: int, column: int, message: str) -> None:
         self.errors.append(PugError(Span(self.file, line, column), message, source=self.text))
 
     def run(self) -> ReadResult:
-        file = self.file
-        top: list[SExpr] = []
-        comments: list[Comment] = []
-        # open lists: (items of the enclosing list, line, column); `cur` collects the
-        # innermost list's items; `broken` marks the current top-level form as dropped
-        stack: list[tuple[list, int, int]] = []
-        cur: list[SExpr] = top
-        broken = False
-        ws = _WS
-        kinds = _KINDS
-        finditer = _scanner().finditer
-        split_forms = self.split_forms
-        atom_, span_, slist_ = Atom, Span, SList  # locals: this loop runs once a token
-        for lineno, text in enumerate(self.text.split("\n"), 1):
-            pos = 0
-            col1_open = False  # the last token was '(' at column 1 (a likely new form)
-            for m in finditer(text):
-                start, end = m.span()
-                if start != pos and text[pos:start].strip(ws):
-                    at = pos + len(text[pos:start]) - len(text[pos:start].lstrip(ws))
-                    self.error(lineno, at + 1, bad_token_message(text, at))
-                    if stack:
-                        broken = True
-                    pos = _word_end(text, at)
-                    if pos > start:  # the rest of the bad word is not read as tokens
-                        if pos >= len(text):
-                            break
-                        continue
-                elif start < pos:  # inside a bad word
-                    continue
-                pos = end
-                kind = m.lastgroup
-                if kind == "LPAR":
-                    stack.append((cur, lineno, start + 1))
-                    cur = []
-                    col1_open = start == 0
-                    continue
-                if kind == "RPAR":
-                    col1_open = False
-                    if not stack:
-                        self.error(lineno, start + 1, "unbalanced ')': no '(' to close")
-                        continue
-                    outer, l0, c0 = stack.pop()
-                    node = slist_(tuple(cur), span_(file, l0, c0, lineno, end + 1))
-                    cur = outer
-                    if stack:
-                        cur.append(node)
-                    elif broken:
-                        self.dropped.append(node)
-                        broken = False
-                    else:
-                        cur.append(node)
-                    continue
-                if kind == "COMMENT":
-                    comments.append(Comment(lineno, start + 1, m.group().rstrip()))
-                    continue
-                word = m.group()
-                if col1_open and split_forms and len(stack) > 1 and kind == "SYMBOL" and word in FORM_KEYWORDS:
-                    # '(' at column 1 and a form keyword: the form before was never closed
-                    _outer, l1, c1 = stack.pop()
-                    if not broken:
-                        self.error(stack[-1][1], stack[-1][2], _UNCLOSED)
-                    self.dropped.append(_unwind(stack, cur=_outer, file=file))
-                    stack = [(top, l1, c1)]
-                    cur = []
-                    broken = False
-                col1_open = False
-                cur.append(atom_(kinds[kind], word, span_(file, lineno, start + 1, lineno, end + 1)))
+        start: int | None = 0
+        while start is not None:
+            start = self.read_from(start)
+        items = []
+        for node in self.items:
+            if node.__class__ is SList and (node.span.line, node.span.column) in self.broken:
+                self.dropped.append(node)
             else:
-                if pos < len(text) and text[pos:].strip(ws):
-                    at = pos + len(text[pos:]) - len(text[pos:].lstrip(ws))
-                    self.error(lineno, at + 1, bad_token_message(text, at))
-                    if stack:
-                        broken = True
-        if stack:
-            if not broken:
-                self.error(stack[-1][1], stack[-1][2], _UNCLOSED)
-            self.dropped.append(_unwind(stack, cur=cur, file=file))
+                items.append(node)
         self.errors.sort(key=lambda e: (e.span.line, e.span.column))
-        return ReadResult(tuple(top), tuple(comments), self.errors, self.dropped)
+        self.dropped.sort(key=lambda n: (n.span.line, n.span.column))
+        return ReadResult(tuple(items), tuple(self.comments), self.errors, self.dropped)
+
+    def read_from(self, start: int) -> int | None:
+        """Read from character `start` to the end; returns where to go on reading when a
+        list was left open and a later form start was found, else None."""
+        before = len(_comments)
+        try:
+            self.items.extend(parser().parse(TextSlice(self.text, start, len(self.text)), on_error=self.on_error))
+            self.comments.extend(_comments[before:])
+            return None
+        except UnexpectedToken as exc:  # the end of the text inside a list (on_error gave up)
+            complete, opened = _unwind(exc.state.value_stack)
+        self.items.extend(complete)
+        top = opened[0][0]
+        match = _FORM_START.search(self.text, top.start_pos + 1)
+        if match is None:
+            self.comments.extend(_comments[before:])
+            if (top.line, top.column) not in self.broken:
+                lpar = opened[-1][0]
+                self.error(lpar.line, lpar.column, UNCLOSED)
+            self.dropped.append(_close(opened, self.file))
+            return None
+        split = match.start()
+        at = (self.text.count("\n", 0, split) + 1, 1)  # the split's (line, column): column 1
+        # What was read past `split` belongs to the next forms and is read again from there.
+        self.comments.extend(c for c in _comments[before:] if (c.line, c.column) < at)
+        self.errors = [e for e in self.errors if (e.span.line, e.span.column) < at]
+        del _comments[before:]
+        # The form never closed runs up to `split`; read it alone to see which of its lists
+        # is still open there (that is the one to report) and to keep what it holds.
+        try:
+            parser().parse(TextSlice(self.text, top.start_pos, split), on_error=_skip_bad_tokens(self.text))
+        except UnexpectedToken as exc:
+            _, opened = _unwind(exc.state.value_stack)
+        del _comments[before:]
+        if (top.line, top.column) not in self.broken:
+            lpar = opened[-1][0]
+            self.error(lpar.line, lpar.column, UNCLOSED)
+        self.dropped.append(_close(opened, self.file))
+        return split
+
+    def on_error(self, exc: UnexpectedInput) -> bool:
+        """Lark's error hook: True resumes parsing after the mistake."""
+        if isinstance(exc, UnexpectedCharacters):
+            self.error(exc.line, exc.column, bad_token_message(self.text, exc.pos_in_stream))
+            opened = _opened(exc.interactive_parser.parser_state.value_stack)
+            if opened:
+                self.broken.add((opened[0].line, opened[0].column))
+            _skip_word(exc, self.text)
+            return True
+        if isinstance(exc, UnexpectedToken) and exc.token.type == "RPAR":
+            self.error(exc.token.line, exc.token.column, "unbalanced ')': no '(' to close")
+            return True
+        return False  # the end of the text inside a list: read_from takes over
 
 
-def _unwind(stack: list[tuple[list, int, int]], cur: list, file: str) -> SList:
+def _skip_bad_tokens(text: str):
+    def on_error(exc: UnexpectedInput) -> bool:
+        if isinstance(exc, UnexpectedCharacters):
+            _skip_word(exc, text)
+            return True
+        return False
+
+    return on_error
+
+
+def _skip_word(exc: UnexpectedCharacters, text: str) -> None:
+    """Go on reading after the bad word (for a bad string: at the end of its line), so
+    its rest is not read as more tokens."""
+    exc.interactive_parser.lexer_thread.state.line_ctr.feed(
+        text[exc.pos_in_stream : _word_end(text, exc.pos_in_stream)]
+    )
+
+
+def _is_lpar(value) -> bool:
+    return value.__class__ is Token and value.type == "LPAR"
+
+
+def _opened(stack: list) -> list[Token]:
+    """The '(' of the lists open on a parser's value stack, outermost first."""
+    return [v[0] if v.__class__ is list else v for v in stack if v.__class__ is list or _is_lpar(v)]
+
+
+def _unwind(stack: list) -> tuple[list[SExpr], list[tuple[Token, list]]]:
+    """A parser's value stack -> the complete top-level items before the first open list,
+    and the open lists, outermost first, each as (its '(' token, its items so far)."""
+    complete: list[SExpr] = []
+    opened: list[tuple[Token, list]] = []
+    for value in stack:
+        if value.__class__ is list:  # an open list being read: [LPAR, item, ...]
+            opened.append((value[0], value[1:]))
+        elif _is_lpar(value):  # a '(' just read
+            opened.append((value, []))
+        else:  # a finished item (Lark's intermediate `_item*` node of the top level holds several)
+            values = value.children if getattr(value, "data", "").startswith("_") else [value]
+            target = opened[-1][1] if opened else complete
+            target.extend(v if v.__class__ is SList else _atom(v) for v in values)
+    return complete, opened
+
+
+def _atom(token: Token) -> SExpr:
+    return Atom(
+        _KINDS[token.type], token.value, Span(_build.file, token.line, token.column, token.end_line, token.end_column)
+    )
+
+
+def _close(opened: list[tuple[Token, list]], file: str) -> SList:
     """Close every open list (for a dropped form); returns the outermost, partly read."""
-    items = cur
     node = None
-    while stack:
-        outer, l0, c0 = stack.pop()
+    for lpar, items in reversed(opened):
         if node is not None:
             items.append(node)
-        node = SList(tuple(items), Span(file, l0, c0))
-        items = outer
+        node = SList(tuple(items), Span(file, lpar.line, lpar.column))
     return node
 
 
