@@ -3,8 +3,13 @@ hooks in at retrieval failures) -> compute controls -> act -> the world steps.
 
 A run stops when every goal's veracity reaches the achievement threshold (the
 scenario's :threshold, default 0.99), at the cycle limit, when the robot is out of
-fuel, or when nothing can make progress (no intention runs, or the controls stay at
-zero, for STUCK_CYCLES cycles in a row).
+fuel, or when nothing can make progress (pug.stops: controls that cancel, or nothing
+running or changing).
+
+Everything the run reports goes out once, as plain records, on its event bus
+(pug.events): the trace, the console story and plots subscribe there. Costly records
+(a cycle's beliefs, plan trees, motion-plan candidates, simulated states) are built
+only when a subscriber wants them.
 
 `Agent.step()` runs one cycle and returns its `CycleRecord`; `Agent.run()` steps until
 the run ends and returns the `RunResult`.
@@ -15,16 +20,17 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from pug.beliefs import BeliefState, Inference
+from pug.events import PERCEIVE, PLAN, SIMULATION, Bus
 from pug.memory import KnowledgeBase
 from pug.motion import MotionPlanner
 from pug.state import Goal, Intention, StateProcessor, goal_of
+from pug.stops import StopWatch
 from pug.syntax import ast
 from pug.task import GoalNode, TaskPlanner
-from pug.trace import Trace
+from pug.trace import Trace, finite, tree_record
 
 DEFAULT_THRESHOLD = 0.99
 DEFAULT_MAX_CYCLES = 1000
-STUCK_CYCLES = 25
 MAX_LEARNING_PASSES = 8  # re-plans within one cycle after learning; each adds knowledge
 
 
@@ -77,8 +83,7 @@ class _RunState:
 
     next_cycle: int = 0
     collisions: int = 0
-    stuck: int = 0
-    last_truth: dict | None = None
+    stops: StopWatch = field(default_factory=StopWatch)
     used: dict[str, None] = field(default_factory=dict)  # skills executed, in first-use order
     previous: dict[Intention, str] = field(default_factory=dict)  # last cycle's intentions
 
@@ -94,18 +99,23 @@ class Agent:
         trace: Trace | None = None,
         max_cycles: int | None = None,
         reporter=None,
+        bus: Bus | None = None,
+        options: dict | None = None,
     ) -> None:
         self.kb = kb
         self.scenario = scenario
         self.world = world
         self.learner = learner
-        self.trace = trace or Trace(None)
+        self.bus = bus if bus is not None else Bus()
+        for subscriber in (trace, reporter):  # conveniences: both just subscribe
+            if subscriber is not None:
+                subscriber.subscribe(self.bus)
+        self.options = dict(options or {})  # how the run was asked for, for the trace header
         self.max_cycles = max_cycles or scenario.max_cycles or DEFAULT_MAX_CYCLES
         self.threshold = scenario.threshold if scenario.threshold is not None else DEFAULT_THRESHOLD
         self.goals: list[Goal] = [goal_of(g) for g in scenario.goals]
-        self.reporter = reporter
         self.cycle = 0
-        self.observers: list = []  # callables given the cycle number at each perception
+        self._judged: list = []  # (intentions, trajectory, value) simulated this cycle, when a plan is traced
         self._failing_now: set = set()
         self._failing_before: set = set()
         self._run = _RunState()
@@ -126,6 +136,21 @@ class Agent:
         self.motion = MotionPlanner(self.processor, self.task, self.threshold)
         self.motion.simulator.states_simulated = simulated  # a count over the whole run
         self.version = self.kb.version
+        if self.bus.wants(PLAN):
+            self._watch_simulation()
+
+    def _watch_simulation(self) -> None:
+        """Record every candidate the motion planner simulates: each one passes through
+        the simulator's rollout, so watching it there leaves the planner untouched."""
+        simulator, motion, judged = self.motion.simulator, self.motion, self._judged
+        rollout = simulator.rollout
+
+        def recorded(state, intentions, goals=(), threshold=1.0, horizon=None):
+            trajectory = rollout(state, intentions, goals, threshold, horizon)
+            judged.append((list(intentions), trajectory, motion.value(trajectory, list(goals))))
+            return trajectory
+
+        simulator.rollout = recorded
 
     def _retrieval_failure(self, goal: Goal, where: str) -> None:
         key = (goal, where)
@@ -133,9 +158,7 @@ class Agent:
             self._failing_now.add(key)
             return  # already reported while it keeps failing
         self._failing_now.add(key)
-        self.trace.emit("retrieval-failure", cycle=self.cycle, goal=goal.text(), where=where)
-        if self.reporter:
-            self.reporter.retrieval_failure(self.cycle, goal, where)
+        self.bus.emit("retrieval-failure", cycle=self.cycle, goal=goal.text(), where=where)
 
     def _learn(self, goal: Goal, state: BeliefState, exclude: frozenset, where: str) -> bool:
         return self.learner.learn(goal, state, exclude, where, self.cycle)
@@ -158,50 +181,73 @@ class Agent:
         r = self._run
         cycle = self.cycle = r.next_cycle
         r.next_cycle += 1
-        for observe in self.observers:
-            observe(cycle)
+        if cycle == 0:
+            self._emit_header()
+        self.bus.emit(PERCEIVE, cycle=cycle)
         percepts = self.world.perceive()
         state = self.inference.infer(percepts)
         if self._achieved(state):
             self._intention_events(r.previous, [], [], state)
-            self._emit_cycle(state, {}, [])
+            self._emit_cycle(state, {}, [], ended=True)
             return self._finish(state, {}, [], True, "goals achieved")
         if self.cycle == self.max_cycles:
-            self._emit_cycle(state, {}, [])
+            self._emit_cycle(state, {}, [], ended=True)
             return self._finish(state, {}, [], False, "cycle limit")
         if self.world.out_of_fuel():
-            self._emit_cycle(state, {}, [])
+            self._emit_cycle(state, {}, [], ended=True)
             return self._finish(state, {}, [], False, "out of fuel")
         self._failing_before, self._failing_now = self._failing_now | self._failing_before, set()
         planned, trees, state = self._plan(percepts, state)
         self._failing_before = self._failing_now
         # §3.3, first principle: an intention whose affordance is 0 does not execute
-        intentions = [i for i in planned if self.processor.skills[i.skill].affordance(i, state) > 0.0]
+        affordances = {i: self.processor.skills[i.skill].affordance(i, state) for i in planned}
+        intentions = [i for i in planned if affordances[i] > 0.0]
         controls = self.processor.controls(intentions, state)
+        traced = self.bus.wants(PLAN)
+        contributions = self._contributions(intentions, state, everything=traced)
         self._intention_events(r.previous, intentions, trees, state)
         r.previous = {i: i.text() for i in intentions}
         for i in intentions:
             r.used.setdefault(i.skill, None)
-        self._emit_cycle(state, controls, intentions)
-        if self.reporter:
-            self.reporter.cycle(self.cycle, state, intentions, controls)
-        truth = self.world.truth()
-        idle = not intentions or all(abs(v) < 1e-9 for v in controls.values()) or truth == r.last_truth
-        r.last_truth = truth
-        if idle:
-            r.stuck += 1
-            if r.stuck >= STUCK_CYCLES:
-                return self._finish(state, controls, intentions, False, "stuck: no intention can make progress")
-        else:
-            r.stuck = 0
+        self._emit_cycle(state, controls, intentions, affordances)
+        if traced:
+            self._emit_plan(state, trees, planned, intentions, contributions)
+        stop, notices = r.stops.observe(
+            cycle, intentions, controls, contributions, sum(g.veracity(state) for g in self.goals), self.world.truth()
+        )
+        for cancel in notices:
+            self.bus.emit("cancel", cycle=cycle, **cancel.record(), text=cancel.text())
+        if stop is not None:
+            return self._finish(state, controls, intentions, False, stop.reason, stop.cause)
         self.world.act(controls)
         for event in self.world.step():
             if event.kind == "collision":
                 r.collisions += 1
-                self.trace.emit("collision", cycle=self.cycle, entities=list(event.entities))
+                self.bus.emit("collision", cycle=self.cycle, entities=list(event.entities))
         return CycleRecord(self.cycle, state, intentions, controls)
 
-    def _finish(self, state: BeliefState, controls, intentions, achieved: bool, reason: str) -> CycleRecord:
+    def _contributions(self, intentions: list[Intention], state: BeliefState, *, everything: bool) -> dict:
+        """(entity, attribute) -> [(intention text, its value)]: only where two running
+        intentions drive the same attribute (all of them when the plan is traced)."""
+        skills = self.processor.skills
+        if not everything:
+            seen: set = set()
+            shared = False
+            for i in intentions:
+                attrs = skills[i.skill].control_attrs
+                shared = shared or not seen.isdisjoint(attrs)
+                seen |= attrs
+            if not shared:
+                return {}
+        out: dict = {}
+        for i in intentions:
+            for ident, attr, value in skills[i.skill].control_values(i, state):
+                out.setdefault((ident, attr), []).append((i.text(), value))
+        return out
+
+    def _finish(
+        self, state: BeliefState, controls, intentions, achieved: bool, reason: str, cause: dict | None = None
+    ) -> CycleRecord:
         """The run ends on this cycle: build its result and emit the summary."""
         r = self._run
         result = self.result = RunResult(
@@ -216,7 +262,8 @@ class Agent:
             goals=[(g.text(), g.veracity(state)) for g in self.goals],
             failures=list(self.learner.failures) if self.learner else [],
         )
-        self.trace.emit(
+        self.bus.emit("stop", cycle=self.cycle, achieved=achieved, reason=reason, cause=cause)
+        self.bus.emit(
             "summary",
             achieved=achieved,
             cycles=result.cycles,
@@ -233,6 +280,7 @@ class Agent:
     def _plan(self, percepts, state: BeliefState):
         """Task then motion planning; after learning, recompile and plan again."""
         for _ in range(MAX_LEARNING_PASSES):
+            self._judged.clear()  # candidates judged before learning are not this cycle's plan
             trees = self.task.plan(self.goals, state, self.threshold)
             intentions = None
             if not self.task.learned:
@@ -245,22 +293,116 @@ class Agent:
         trees = self.task.plan(self.goals, state, self.threshold)
         return self.motion.plan(trees, state), trees, state
 
-    # ------------------------------------------------------------ trace
-    def _emit_cycle(self, state: BeliefState, controls, intentions: list[Intention]) -> None:
-        ctl: dict[str, dict[str, float]] = {}
-        for (ident, attr), v in sorted(controls.items(), key=lambda kv: (str(kv[0][0]), kv[0][1])):
-            ctl.setdefault(str(ident), {})[attr] = v
-        self.trace.emit(
+    # ------------------------------------------------------------ records
+    def _emit_header(self) -> None:
+        if not self.bus.wants("header"):
+            return
+        import hashlib
+
+        from pug import __version__
+
+        sources = getattr(self.kb, "sources", {}) or {}
+        self.bus.emit(
+            "header",
+            pug_version=__version__,
+            scenario=self.scenario.name,
+            world=self.scenario.world,
+            scenario_file=self.scenario.span.file if self.scenario.span else None,
+            knowledge=[
+                {"file": str(f), "sha256": hashlib.sha256(text.encode("utf-8")).hexdigest()}
+                for f, text in sources.items()
+            ],
+            goals=[g.text() for g in self.goals],
+            options={
+                "learn": self.learner is not None,
+                "max_cycles": self.max_cycles,
+                "threshold": self.threshold,
+                **self.options,
+            },
+            seed=self.options.get("seed"),
+        )
+
+    def _emit_cycle(
+        self, state: BeliefState, controls, intentions: list[Intention], affordances=None, ended=False
+    ) -> None:
+        """`ended`: the run ends on this cycle before planning (goals, limit, fuel)."""
+        if not self.bus.wants("cycle"):
+            return
+        extra = {"ended": True} if ended else {}
+        self.bus.emit(
             "cycle",
             cycle=self.cycle,
             entities={str(k): v for k, v in self.world.truth().items()},
-            controls=ctl,
+            controls=_by_entity(controls),
             intentions=[i.text() for i in intentions],
-            beliefs=[
-                {"belief": b.text(), "veracity": b.veracity, **({"utility": b.utility} if b.utility else {})}
-                for b in state.all()
+            beliefs=[{"belief": b.text(), "veracity": b.veracity, "utility": b.utility} for b in state.all()],
+            goals=[{"goal": g.text(), "veracity": g.veracity(state)} for g in self.goals],
+            affordances={i.text(): a for i, a in (affordances or {}).items()},
+            **extra,
+        )
+
+    def _emit_plan(self, state, trees: list[GoalNode], planned, intentions, contributions) -> None:
+        """The task plan's AND trees, the motion planner's candidates and choice, and who
+        set each control (trace level `plans`); their simulated states (`simulation`)."""
+        chosen = set(intentions)
+        judged, self._judged[:] = list(self._judged), []
+        maintenance = [n for n in self.motion.maintenance if any(i in chosen for i in n.executing())]
+        skills = self.processor.skills
+        now = (state, lambda i: skills[i.skill].affordance(i, state) if i.skill in skills else 0.0)
+        base = [i for t in trees for i in t.executing()]
+        base = list(dict.fromkeys(base))
+        if not judged:
+            mode = "unsimulated"  # no belief a motive could value below zero
+        elif judged[0][0] != base and planned == judged[0][0]:
+            mode = "kept"  # the plan committed by an earlier search, re-simulated and still safe
+        elif planned == base and any(c == base and not t.negatives for c, t, _v in judged):
+            mode = "task plan"  # the task plan's own intentions are predicted safe
+        else:
+            mode = "search"
+        candidates = []
+        for cand, trajectory, value in judged:
+            candidates.append(
+                {
+                    "intentions": [i.text() for i in cand],
+                    "utility": finite(trajectory.utility),
+                    "value": finite(value),
+                    "steps": len(trajectory.states),
+                    "negatives": [
+                        {"step": t, "belief": b.text(), "utility": b.utility} for t, b in trajectory.negatives[:5]
+                    ],
+                    "chosen": cand == list(planned),
+                }
+            )
+        self.bus.emit(
+            PLAN,
+            cycle=self.cycle,
+            threshold=self.threshold,
+            tree=[tree_record(t, chosen, self.threshold) for t in trees],
+            maintenance=[tree_record(n, chosen, self.threshold, now) for n in maintenance],
+            mode=mode,
+            candidates=candidates,
+            chosen=[i.text() for i in planned],
+            running=[i.text() for i in intentions],
+            contributions=[
+                {"entity": str(ident), "attribute": attr, "intention": text, "value": value}
+                for (ident, attr), parts in contributions.items()
+                for text, value in parts
             ],
         )
+        if self.bus.wants(SIMULATION):
+            self.bus.emit(
+                SIMULATION,
+                cycle=self.cycle,
+                candidates=[
+                    {
+                        "intentions": [i.text() for i in cand],
+                        "states": [
+                            {"entities": _entities(s.percepts), "utility": s.utility()} for s in trajectory.states
+                        ],
+                    }
+                    for cand, trajectory, _value in judged
+                ],
+            )
 
     def _intention_events(
         self, previous: dict, intentions: list[Intention], trees: list[GoalNode], state: BeliefState
@@ -270,9 +412,7 @@ class Agent:
             if i not in previous:
                 a = self.processor.skills[i.skill].affordance(i, state)
                 reason = f"affordance {a:.3f} > 0" if self.processor.skills[i.skill].conditions else "applicable"
-                self.trace.emit("intention-started", cycle=self.cycle, intention=i.text(), reason=reason)
-                if self.reporter:
-                    self.reporter.intention_started(self.cycle, i, reason)
+                self.bus.emit("intention-started", cycle=self.cycle, intention=i.text(), reason=reason)
         for i, text in previous.items():
             if i in now:
                 continue
@@ -284,9 +424,19 @@ class Agent:
                 reason = "affordance fell to 0"
             else:
                 reason = "no longer in the motion plan"
-            self.trace.emit("intention-stopped", cycle=self.cycle, intention=text, reason=reason)
-            if self.reporter:
-                self.reporter.intention_stopped(self.cycle, text, reason)
+            self.bus.emit("intention-stopped", cycle=self.cycle, intention=text, reason=reason)
+
+
+def _by_entity(controls) -> dict[str, dict[str, float]]:
+    out: dict[str, dict[str, float]] = {}
+    for (ident, attr), v in sorted(controls.items(), key=lambda kv: (str(kv[0][0]), kv[0][1])):
+        out.setdefault(str(ident), {})[attr] = v
+    return out
+
+
+def _entities(percepts) -> dict[str, dict]:
+    """Percepts as id -> attributes (a simulated state's entities)."""
+    return {str(e["id"]): {k: v for k, v in e.items() if k != "id"} for rows in percepts.values() for e in rows}
 
 
 def _fuel(world) -> float | None:

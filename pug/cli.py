@@ -1,4 +1,4 @@
-"""The `pug` command (CONTRACT §2): run, learn, check, fmt, sweep.
+"""The `pug` command (CONTRACT §2): run, learn, check, fmt, sweep, explain, view.
 
 User errors are printed as FILE:LINE:COL: error: ... with the source line and a caret,
 and exit with status 2. Console output goes through pug.report, configured here.
@@ -56,7 +56,18 @@ def _run_options(fn):
         click.option("--no-learn", is_flag=True, help="Do not learn; a missing skill is a retrieval failure only."),
         click.option("--max-cycles", type=click.IntRange(min=1), help="Stop after N cycles."),
         click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors."),
-        click.option("-v", "--verbose", is_flag=True, help="One line a cycle."),
+        click.option(
+            "-v", "--verbose", count=True, help="-v: intentions and controls each cycle; -vv: also beliefs and plans."
+        ),
+        click.option(
+            "--trace-level",
+            type=click.Choice(["cycles", "plans", "simulation"]),
+            default="cycles",
+            show_default=True,
+            expose_value=False,  # read by _execute from the context: run and learn keep their signatures
+            callback=lambda ctx, _param, value: ctx.meta.__setitem__("pug.trace_level", value),
+            help="plans: also each cycle's goal tree and motion-plan candidates; simulation: also simulated states.",
+        ),
     ]
     for option in reversed(options):
         fn = option(fn)
@@ -72,26 +83,33 @@ def _execute(scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, qu
         from pug.plot import check_plot_path
 
         check_plot_path(plot_path)  # a bad --plot is reported before the run, not after
+    from pug.events import Bus, Recorder
+    from pug.trace import Trace
+
+    level = click.get_current_context().meta.get("pug.trace_level", "cycles")
+    bus = Bus()
     reporter = Reporter(quiet=quiet, verbose=verbose)
-    trace_stream = None
-    if trace_path:
-        try:
-            trace_stream = open(trace_path, "w", encoding="utf-8")  # noqa: SIM115
-        except OSError as exc:
-            raise PugError(None, f"cannot write trace {trace_path}: {exc.strerror}") from None
+    reporter.subscribe(bus)
+    history = None
+    if plot_path:
+        from pug.plot import PLOTTED
+
+        history = Recorder(drop=("beliefs",))
+        bus.subscribe(history, PLOTTED)
+    trace = Trace.open(trace_path, level) if trace_path else None
     try:
-        session = make_session(
-            path, kb_paths, learn=not no_learn, trace_stream=trace_stream, max_cycles=max_cycles, reporter=reporter
-        )
+        if trace is not None:
+            trace.subscribe(bus)
+        session = make_session(path, kb_paths, learn=not no_learn, max_cycles=max_cycles, bus=bus)
         result = session.agent.run()
     finally:
-        if trace_stream is not None:
-            trace_stream.close()
+        if trace is not None:
+            trace.close()
     reporter.summary(session, result)
     if plot_path:
         from pug.plot import plot_run
 
-        plot_run(session, plot_path, trace_path)
+        plot_run(session, plot_path, records=history.records)
     return session, result
 
 
@@ -214,6 +232,21 @@ def sweep(family, count, seed, workers, scheduler, output, kb_paths, no_learn, m
             table.add_row("failing instances", f"{len(written)} in {Path(output) / 'failures'}" if written else "none")
         console.print(table)
     sys.exit(EXIT_OK if stats["achieved"] == stats["instances"] and not stats["with_collisions"] else EXIT_NOT_ACHIEVED)
+
+
+@main.command()
+@click.argument("trace", type=click.Path())
+@click.option("--cycle", type=click.IntRange(min=0), help="Explain this cycle.")
+@click.option("--at-stop", is_flag=True, help="Explain why the run stopped (the default).")
+@user_errors
+def explain(trace, cycle, at_stop) -> None:
+    """Beliefs, goal tree, intentions and why, motion-plan candidates, controls; at a stop, its cause."""
+    from pug.explain import explain_file
+
+    if cycle is not None and at_stop:
+        raise click.UsageError("give --cycle N or --at-stop, not both")
+    for line in explain_file(trace, cycle=cycle):
+        click.echo(line)
 
 
 if __name__ == "__main__":

@@ -21,6 +21,8 @@ from pathlib import Path
 from pug.errors import PugError
 
 FORMATS = ("png", "svg", "pdf")
+# the records a plot is drawn from (pug.events kinds)
+PLOTTED = ("header", "cycle", "intention-started", "intention-stopped", "collision", "stop", "summary")
 WORLD_SIZE = 10.0
 TARGET_COLOUR = "#2b6a3a"
 OBSTACLE_COLOUR = "#8c2d2d"
@@ -45,7 +47,7 @@ def check_plot_path(path) -> str:
     return fmt
 
 
-def plot_run(session, path, trace_path=None) -> None:
+def plot_run(session, path, trace_path=None, records=None) -> None:
     """Draw the run of `session` to `path` (.png, .svg or .pdf)."""
     fmt = check_plot_path(path)
     path = Path(path)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from pug.agent import Agent, RunResult
 from pug.errors import PugError, PugErrors, Span
+from pug.events import Bus
 from pug.memory import KnowledgeBase
 from pug.resources import bundled  # noqa: F401  (re-exported for the CLI and tests)
 from pug.syntax import ast
@@ -56,18 +57,31 @@ def load_scenario(scenario_path: str | Path, kb_paths=()) -> tuple[KnowledgeBase
 
 
 def make_session(
-    scenario_path, kb_paths=(), *, learn: bool = True, trace_stream=None, max_cycles: int | None = None, reporter=None
+    scenario_path,
+    kb_paths=(),
+    *,
+    learn: bool = True,
+    trace_stream=None,
+    max_cycles: int | None = None,
+    reporter=None,
+    bus: Bus | None = None,
+    trace_level: str = "cycles",
 ) -> Session:
+    """`trace_stream` and `reporter` subscribe to the run's event bus (`bus`, or a new one)."""
     kb, scenario, kb_files = load_scenario(scenario_path, kb_paths)
     world = WORLDS[scenario.world](scenario, kb)
+    bus = bus if bus is not None else Bus()
+    if trace_stream is not None:
+        Trace(trace_stream, trace_level).subscribe(bus)
+    if reporter is not None:
+        reporter.subscribe(bus)
     learner = None
     if learn:
         from pug.learn import Learner
 
-        learner = Learner(kb, scenario=scenario.name, reporter=reporter, trace=Trace(trace_stream))
-    agent = Agent(
-        kb, scenario, world, learner=learner, trace=Trace(trace_stream), max_cycles=max_cycles, reporter=reporter
-    )
+        learner = Learner(kb, scenario=scenario.name, trace=bus)  # it publishes on the bus
+    options = {"kb": [str(p) for p in kb_paths]}
+    agent = Agent(kb, scenario, world, learner=learner, max_cycles=max_cycles, bus=bus, options=options)
     return Session(kb, scenario, str(scenario_path), agent, learner, kb_files)
 
 

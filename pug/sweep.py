@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pug.errors import PugError, PugErrors, Span
+from pug.events import PERCEIVE
 from pug.syntax import ast
 from pug.syntax.loader import Loader
 from pug.syntax.printer import print_form
@@ -94,7 +95,7 @@ def run_instance(spec: Spec, index: int) -> dict:
     learner = Learner(kb, scenario=scenario.name) if spec.learn else None
     agent = Agent(kb, scenario, world, learner=learner, max_cycles=spec.max_cycles)
     clearance = _Clearance(world)
-    agent.observers.append(clearance)
+    agent.bus.subscribe(lambda record: clearance(record["cycle"]), [PERCEIVE])
     result = agent.run()
     return {
         "instance": index,

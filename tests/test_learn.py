@@ -64,7 +64,7 @@ def test_approach_as_in_section_5_2(tmp_path):
     assert first["cycle"] == 0 and "affordance 1.000" in first["reason"]
     ys = {round(c["entities"]["R1"]["y"], 9) for c in cycles(records)}
     assert ys == {5.0}  # straight to the target (Figure 1 (a))
-    assert records[0] == {
+    assert records[1] == {  # after the header
         "type": "retrieval-failure",
         "cycle": 0,
         "goal": "(robot-at ^id (R1 O1))",

@@ -30,6 +30,8 @@ from pug.worlds.base import WorldEvent, entity_rows
 
 
 class ProcessWorld:
+    can_collide = False  # no geometry: the console leaves the collisions row out
+
     def __init__(self, scenario, kb) -> None:
         self.scenario = scenario
         self.kb = kb

@@ -1,0 +1,119 @@
+"""When a run that has not reached its goals should stop, and why (docs/trace.md).
+
+Two rules, checked once a cycle after the controls are computed:
+
+* **Cancelling controls.** Two intentions drive one control attribute in opposite
+  directions and take away more than half of each other's effect (|sum| <= CANCEL_RATIO
+  x the larger contribution). When that has held for CANCEL_CYCLES cycles in a row and
+  the goals' summed veracity has not risen by PROGRESS over those cycles, nothing will
+  change it: the planners see (nearly) the same state and choose the same intentions.
+  The stop names the attribute, the intentions with their contributions, and the cycle
+  the cancelling began. A cancellation that lasts NOTICE_CYCLES is told in the story
+  even when the goals still progress (e.g. two turns cancel while the robot moves on).
+* **Stuck.** For STUCK_CYCLES cycles in a row no intention runs, or every control is
+  zero, or the world's state does not change at all.
+
+The cycle limit and fuel are checked by the agent itself.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+CANCEL_CYCLES = 8
+NOTICE_CYCLES = 3
+CANCEL_RATIO = 0.5
+PROGRESS = 1e-3
+STUCK_CYCLES = 25
+ZERO = 1e-9
+
+Key = tuple[object, str]  # (entity id, control attribute)
+Contributions = dict[Key, list[tuple[str, float]]]  # -> [(intention text, value)]
+
+
+@dataclass(frozen=True, slots=True)
+class Cancel:
+    entity: str
+    attribute: str
+    contributions: tuple[tuple[str, float], ...]  # (intention text, value)
+    since: int
+
+    def text(self) -> str:
+        parts = " and ".join(f"{i} {v:+.4g}" for i, v in self.contributions)
+        return f"{self.entity} ^{self.attribute}: {parts} cancel since cycle {self.since}"
+
+    def record(self) -> dict:
+        return {
+            "entity": self.entity,
+            "attribute": self.attribute,
+            "contributions": [{"intention": i, "value": v} for i, v in self.contributions],
+            "since": self.since,
+        }
+
+
+def cancelling(contributions: Contributions) -> dict[Key, list[tuple[str, float]]]:
+    """The control attributes whose contributions cancel, with those contributions."""
+    out = {}
+    for key, parts in contributions.items():
+        values = [v for _i, v in parts]
+        if not any(v > ZERO for v in values) or not any(v < -ZERO for v in values):
+            continue
+        if abs(sum(values)) <= CANCEL_RATIO * max(abs(v) for v in values):
+            out[key] = [(i, v) for i, v in parts if abs(v) > ZERO]
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class Stop:
+    reason: str  # as in RunResult.reason and the summary record
+    cause: dict  # the `stop` record's cause: {"kind": ..., ...}
+
+
+@dataclass
+class StopWatch:
+    """Carries the counts across cycles; `observe` returns a Stop or None."""
+
+    idle: int = 0
+    last_truth: dict | None = None
+    since: dict[Key, int] = field(default_factory=dict)  # cancelling key -> first cycle
+    noticed: set = field(default_factory=set)
+    progress: deque = field(default_factory=lambda: deque(maxlen=CANCEL_CYCLES))  # the goals' summed veracity
+
+    def observe(
+        self, cycle: int, intentions: list, controls: dict, contributions: Contributions, progress: float, truth
+    ) -> tuple[Stop | None, list[Cancel]]:
+        """Returns the stop (if the run must end) and cancellations to tell now."""
+        now = cancelling(contributions)
+        for key in list(self.since):
+            if key not in now:
+                del self.since[key]
+                self.noticed.discard(key)
+        self.progress.append(progress)
+        gained = progress - self.progress[0]  # over the last CANCEL_CYCLES cycles
+        notices = []
+        stop = None
+        for key, parts in now.items():
+            first = self.since.setdefault(key, cycle)
+            cancel = Cancel(str(key[0]), key[1], tuple(parts), first)
+            lasted = cycle - first + 1
+            if lasted >= NOTICE_CYCLES and key not in self.noticed:
+                self.noticed.add(key)
+                notices.append(cancel)
+            if stop is None and lasted >= CANCEL_CYCLES and gained <= PROGRESS:
+                stop = Stop(f"stuck: controls cancel — {cancel.text()}", {"kind": "cancel", **cancel.record()})
+        if stop is not None:
+            return stop, notices
+        if not intentions:
+            why = "no intention runs"
+        elif all(abs(v) < ZERO for v in controls.values()):
+            why = "every control is zero"
+        elif truth == self.last_truth:
+            why = "the world does not change"
+        else:
+            why = None
+        self.last_truth = truth
+        self.idle = self.idle + 1 if why else 0
+        if why and self.idle >= STUCK_CYCLES:
+            stop = Stop(f"stuck: {why}", {"kind": "idle", "why": why, "since": cycle - self.idle + 1})
+        return stop, notices
