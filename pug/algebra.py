@@ -155,3 +155,8 @@ def id_vars(value: ast.Value | None) -> list[str]:
     if isinstance(value, ast.Tuple):
         return [i.name for i in value.items if isinstance(i, ast.Var)]
     return []
+
+
+def clip01(e: ast.Expr) -> ast.Expr:
+    """``(max 0.0 (min 1.0 e))``: a veracity as belief processing clips it."""
+    return ast.Call("max", (ast.Num(0.0), ast.Call("min", (ast.Num(1.0), e))))

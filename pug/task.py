@@ -9,9 +9,10 @@ principles decide what runs:
   * one whose affordance lies strictly between 0 and 1 is executed *and* its
     conditions become subgoals, so a supporting skill runs in parallel.
 
-A supporting skill may not set a control attribute already set by an intention above
-it in the same branch: controls add up, so it would fight the skill it serves
-(docs/semantics.md). The result is an AND tree of goals and intentions; the executing
+A supporting skill may not set a control already set by an intention above it in the
+same branch: controls add up, so it would fight the skill it serves
+(docs/semantics.md). Controls are keyed by (entity id, attribute), so two robots'
+move rates are two controls. The result is an AND tree of goals and intentions; the executing
 intentions form the motion plan handed to motion planning. A goal with no skill is a
 *retrieval failure*: an event, and the point where learning hooks in.
 """
@@ -21,7 +22,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from pug.beliefs import BeliefState
+from pug.beliefs import BeliefState, instantiate
 from pug.state import Goal, Intention, StateProcessor, goal_of
 
 MAX_DEPTH = 6
@@ -65,7 +66,7 @@ class GoalNode:
         return out
 
 
-# learner hook: (goal, state, excluded control attributes, where) -> learned anything?
+# learner hook: (goal, state, excluded (entity id, attribute) controls, where) -> learned anything?
 LearnHook = Callable[[Goal, BeliefState, frozenset, str], bool]
 FailureHook = Callable[[Goal, str], None]
 
@@ -146,9 +147,9 @@ class TaskPlanner:
     ) -> list[GoalNode]:
         cskill = self.processor.skills[intention.skill]
         env = intention.bindings()
-        used = used | cskill.control_attrs
+        used = used | self.controls_of(intention)
         out = []
-        if used >= self.processor.kb.control_attrs():
+        if used >= self._all_controls(state):
             return out  # every control is taken higher in this branch: nothing could serve
         for cond in cskill.conditions:
             if not cond.is_concept:
@@ -163,17 +164,28 @@ class TaskPlanner:
         out = []
         for skill in self.processor.kb.skills_for(goal.predicate, goal.negated):
             cskill = self.processor.skills.get(skill.name)
-            if cskill is None or cskill.control_attrs & used:
+            if cskill is None:
                 continue
-            out.extend(cskill.instances(state, goal))
+            out.extend(i for i in cskill.instances(state, goal) if not self.controls_of(i) & used)
         return out
+
+    def controls_of(self, intention: Intention) -> frozenset:
+        """The (entity id, attribute) controls an intention sets."""
+        env = intention.bindings()
+        return frozenset((instantiate(c.entity, env), c.attr) for c in self.processor.skills[intention.skill].controls)
+
+    def _all_controls(self, state: BeliefState) -> set:
+        """Every (entity id, attribute) control of the perceived entities."""
+        return {
+            (e.get("id"), attr) for etype, attr in self.processor.kb.controls for e in state.percepts.get(etype, ())
+        }
 
     def _best_per_control(self, scored: list[tuple[float, Intention]]) -> list[tuple[float, Intention]]:
         """Among runnable intentions for one goal, keep the one with the highest
-        affordance per set of control attributes (ties: definition order)."""
+        affordance per set of controls (ties: definition order)."""
         best: dict[frozenset, tuple[float, Intention]] = {}
         for a, i in scored:
-            key = self.processor.skills[i.skill].control_attrs
+            key = self.controls_of(i)
             if key not in best or a > best[key][0]:
                 best[key] = (a, i)
         return list(best.values())

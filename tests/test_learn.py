@@ -185,7 +185,7 @@ def test_a_target_on_the_left_adds_only_a_left_turn(tmp_path, monkeypatch):
     recs = [json.loads(line) for line in Path("t.jsonl").read_text().splitlines()]
     new = learned(recs)
     assert [x["kind"] for x in new] == ["concept", "skill"]
-    assert new[1]["name"] == "turn-minus-to-affords-move-plus-to-robot-at"
+    assert new[1]["name"] == "turn-minus-for-move-plus"
     used = {i for c in cycles(recs) for i in c["intentions"]}
     assert "(move-plus-to-robot-at R1 O1)" in used
 
@@ -245,8 +245,8 @@ def test_a_door_without_a_handle_fails_clearly_and_stops(tmp_path):
     scenario.write_text((SCENARIOS / "door.pug").read_text().replace("../kb/door.pug", kb.name))
     r = CliRunner().invoke(main, ["run", str(scenario)])
     assert r.exit_code == 1
-    assert "cannot learn: (door-open ^id D1): no control can raise 'door-open' here" in r.output
-    assert "^push: neither sign raises it" in r.output
+    assert "cannot learn: (door-open ^id D1): no control can raise 'door-open'" in r.output
+    assert "^push: neither sign raises it anywhere in the reachable range" in r.output
 
 
 # ---------------------------------------------------------------- other domains, only .pug
@@ -255,7 +255,7 @@ def test_a_door_without_a_handle_fails_clearly_and_stops(tmp_path):
 @pytest.mark.parametrize(
     ("scenario", "skills", "expect"),
     [
-        ("door.pug", 2, "twist-plus-to-affords-push-plus-to-door-open"),  # recursion through an affordance
+        ("door.pug", 2, "twist-plus-for-push-plus"),  # recursion through an affordance
         ("room.pug", 1, "power-plus-to-room-warm"),  # two processes summed (§4.5)
         ("cart.pug", 1, None),
     ],

@@ -1,0 +1,201 @@
+"""Analytical learning of qualitative skills and affordance concepts (paper §4).
+
+Invoked by the planners at a retrieval failure for a goal G on concept T (maybe
+negated). The learner is a pipeline of small pure stages, one module each:
+
+ 1. target analysis (`target`): T's veracity through its :binds, its graded core and
+    the attributes {A} the core reads (§4.2, steps 2-4);
+ 2. process retrieval (`retrieve`): the processes {P} whose :changes touch {A},
+    unified with T's elements, their state and control attributes {B} (steps 5-6);
+ 3. control analysis (`analyse`): for each control in {P}, the sign that can raise
+    T's core and the bound ?umax, decided on the gain expressions over the range
+    the state can reach (steps 8-9, §4.4);
+ 4. the skill and 5. its affordance concept (`build`, §4.2 steps 7 and 10, §4.3).
+
+`Learner` runs the stages, checks every learned form before adding it, and reports;
+`output` turns what was learned into .pug text. No stage writes a file.
+One skill per control: each affordance judges one control "in isolation" (§3.2) and
+the planners combine them. The same (target, control role, sign) is never learned
+twice (`skill_key`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from pug import algebra
+from pug.beliefs import BeliefState, CPattern, match_elements
+from pug.learn.analyse import Choice, choose
+from pug.learn.build import build, skill_name, unique
+from pug.learn.output import HEADER, learned_source, write_learned
+from pug.learn.retrieve import Control, Retrieval, retrieve
+from pug.learn.target import LearningFailure, Target, analyse_target
+from pug.memory import KnowledgeBase
+from pug.state import Goal
+from pug.syntax import ast
+from pug.syntax.printer import print_form
+
+__all__ = [
+    "HEADER",
+    "Learner",
+    "LearningFailure",
+    "learned_source",
+    "skill_key",
+    "write_learned",
+]
+
+RETRY_AFTER = 20  # cycles before retrying a goal that could not be learned
+
+
+class Learner:
+    def __init__(self, kb: KnowledgeBase, *, scenario: str = "", reporter=None, trace=None) -> None:
+        self.kb = kb
+        self.scenario = scenario
+        self.reporter = reporter
+        self.trace = trace
+        self.failures: list[str] = []
+        self._failed: dict[tuple, int] = {}
+        self.keys: dict[tuple, str] = {}
+        for skill in kb.skills.values():
+            key = skill_key(skill, kb)
+            if key is not None:
+                self.keys.setdefault(key, skill.name)
+
+    # ------------------------------------------------------------ entry point
+    def learn(self, goal: Goal, state: BeliefState, exclude: frozenset, where: str, cycle: int) -> bool:
+        """Try to learn skills (and affordance concepts) for goal; True if any added."""
+        attempt = (goal, exclude)
+        if attempt in self._failed and cycle - self._failed[attempt] < RETRY_AFTER:
+            return False
+        try:
+            forms = self.acquire(goal, state, exclude)
+        except LearningFailure as exc:
+            self._failed[attempt] = cycle
+            message = str(exc)
+            if message not in self.failures:
+                self.failures.append(message)
+                if self.trace:
+                    self.trace.emit("learning-failure", cycle=cycle, goal=goal.text(), where=where, message=message)
+                if self.reporter:
+                    self.reporter.learning_failed(cycle, message)
+            return False
+        if not forms:
+            self._failed[attempt] = cycle
+            return False
+        for skill, concept in forms:
+            provenance = f"learned by pug: scenario {self.scenario or '?'}, cycle {cycle}, goal {goal.text()} ({where})"
+            skill = dataclasses.replace(skill, comment=provenance)
+            concept = dataclasses.replace(concept, comment=provenance)
+            self.kb.learn(concept)
+            self.kb.learn(skill)
+            for kind, form in (("concept", concept), ("skill", skill)):
+                if self.trace:
+                    self.trace.emit(
+                        "learned",
+                        cycle=cycle,
+                        kind=kind,
+                        name=form.name,
+                        goal=goal.text(),
+                        where=where,
+                        source=print_form(form),
+                    )
+                if self.reporter:
+                    self.reporter.learned(cycle, kind, form.name, goal, where)
+        return True
+
+    # ------------------------------------------------------------ the pipeline
+    def acquire(self, goal: Goal, state: BeliefState, exclude: frozenset) -> list[tuple[ast.Skill, ast.Concept]]:
+        target = analyse_target(self.kb, goal)
+        retrieval = retrieve(self.kb, target, goal.text())
+        controls = retrieval.controls()
+        if not controls:
+            raise LearningFailure(f"{goal.text()}: the processes that change it have no control attribute")
+        env = current_env(target, retrieval, goal, state)
+        if env is None:
+            raise LearningFailure(f"{goal.text()}: its entities are not all perceived, so there is no state to analyse")
+        allowed = [c for c in controls if not _excluded(c, env, exclude)]
+        if not allowed:
+            taken = ", ".join(sorted({c.attr for c in controls}))
+            raise LearningFailure(
+                f"{goal.text()}: the processes that change it are driven by {taken}, already set by the skill this goal serves"
+            )
+        learned, reasons, known = [], [], False
+        names = set(self.kb.skills) | set(self.kb.concepts)
+        for control in allowed:
+            role = _role(control.entity_var, target.head_ids, control.entity_type)
+            base = (target.name, target.negated, role, control.attr)
+            signs = {s for s in (1.0, -1.0) if (*base, s) in self.keys}
+            choice = choose(self.kb, target, retrieval, control, env, signs)
+            if isinstance(choice, str):
+                if choice == "already learned":
+                    known = True
+                else:
+                    reasons.append(f"^{control.attr}: {choice}")
+                continue
+            skill, concept = self._forms(target, retrieval, choice, names)
+            self.keys[(*base, choice.gains.sign)] = skill.name
+            learned.append((skill, concept))
+        if not learned and not known:
+            raise LearningFailure(f"{goal.text()}: no control can raise '{target.name}' ({'; '.join(reasons)})")
+        return learned
+
+    def _forms(self, target: Target, retrieval: Retrieval, choice: Choice, names: set[str]):
+        name = skill_name(choice, target, names)
+        names.add(name)
+        concept_name = unique(f"affords-{name}", names)
+        names.add(concept_name)
+        skill, concept = build(target, retrieval, choice, name, concept_name)
+        _check(self.kb, skill, concept)
+        return skill, concept
+
+
+def current_env(target: Target, retrieval: Retrieval, goal: Goal, state: BeliefState) -> dict | None:
+    """The merged elements matched in the current state, the goal's ids bound."""
+    ident = goal.id if isinstance(goal.id, tuple) else (goal.id,)
+    if len(ident) != len(target.head_ids):
+        return None
+    env0 = dict(zip(target.head_ids, ident, strict=True))
+    patterns = tuple(CPattern(p) for p in retrieval.elements)
+    for env in match_elements(patterns, state.percepts, env0):
+        return env
+    return None
+
+
+def _excluded(control: Control, env: dict, exclude: frozenset) -> bool:
+    """Controls the skill served already sets: (entity id, attribute) pairs."""
+    return (env.get(control.entity_var), control.attr) in exclude or control.attr in exclude
+
+
+def _role(entity_var: str, head_ids, entity_type: str):
+    """Which entity a control belongs to, relative to the target: a head position or a type."""
+    return head_ids.index(entity_var) if entity_var in head_ids else entity_type
+
+
+def skill_key(skill: ast.Skill, kb: KnowledgeBase | None = None) -> tuple | None:
+    """(target, negated, control role, control attribute, sign) of a one-control
+    qualitative skill: the identity under which learning never duplicates."""
+    if skill.target is None or len(skill.control) != 1:
+        return None
+    pattern = skill.control[0]
+    slots = [s for s in pattern.slots if s.attr != "id"]
+    if len(slots) != 1 or not isinstance(slots[0].value, ast.Sym) or slots[0].value.name not in "+-":
+        return None
+    negated = isinstance(skill.target, ast.Not)
+    tp = skill.target.pattern if negated else skill.target
+    head_ids = algebra.id_vars(tp.get("id"))
+    ent = pattern.get("id")
+    role = _role(ent.name if isinstance(ent, ast.Var) else None, head_ids, pattern.type)
+    return (tp.type, negated, role, slots[0].attr, 1.0 if slots[0].value.name == "+" else -1.0)
+
+
+def _check(kb: KnowledgeBase, skill: ast.Skill, concept: ast.Concept) -> None:
+    """Every learned form passes `pug check` before it is added (a bug here must never
+    reach a user's file)."""
+    from pug.check import Checker
+
+    trial = kb.fork()
+    trial.add(concept)
+    trial.add(skill)
+    errors = Checker(trial, [ast.Module("<learned>", (concept, skill))]).run()
+    if errors:
+        raise LearningFailure(f"internal: a learned form fails checking: {errors[0].message}")

@@ -1,0 +1,148 @@
+"""Stages 4 and 5 of learning: the skill (paper §4.2, steps 7-10) and its affordance
+concept (§4.3), built from a target, its retrieved processes and a control choice.
+
+The affordance concept judges the step the skill actually executes (§3.1: S x M x
+(1 - V)): ``?next`` is the target's core after that step and ``?gain`` = ?next - ?now.
+Its veracity is 0 when that gain is 0 or less (§4.3: "zero when this sum is zero or
+less"); otherwise it grades the better of the executed and the full-effect step
+(``?full``, control at S x M) against ?umax, the full step's largest gain over the
+reachable range (§4.3: "one when this sum is maximized"), so a step that would
+overshoot a peak at full effect still affords the smaller step actually taken.
+Fresh names (?now, ?next, ?full, ?gain, ?best, suffixed when the target already uses
+them) never capture a user's variables. Pure: returns the forms, the caller adds them.
+"""
+
+from __future__ import annotations
+
+from pug import algebra
+from pug.expr import free_vars
+from pug.learn.analyse import Choice
+from pug.learn.retrieve import Retrieval, fresh
+from pug.learn.target import Target
+from pug.syntax import ast
+
+AFFORDS = "affords-"
+
+
+def skill_name(choice: Choice, target: Target, taken: set[str]) -> str:
+    """STEM-plus|minus-to-TARGET, or STEM-plus|minus-for-SKILL when the target is a
+    learned skill's affordance concept: ``turn-plus-for-move-plus``."""
+    control = choice.gains.control
+    stem = control.attr[:-5] if control.attr.endswith("-rate") else control.attr
+    action = f"{stem}-{'plus' if choice.gains.sign > 0 else 'minus'}"
+    name = target.name
+    if name.startswith(AFFORDS) and not target.negated:
+        served = name[len(AFFORDS) :]
+        short = served.split("-to-")[0].split("-for-")[0]
+        base = f"{action}-for-{short}"
+    else:
+        base = f"{action}-to-{'not-' if target.negated else ''}{name}"
+    return unique(base, taken)
+
+
+def unique(name: str, taken: set[str]) -> str:
+    if name not in taken:
+        return name
+    n = 2
+    while f"{name}-{n}" in taken:
+        n += 1
+    return f"{name}-{n}"
+
+
+def build(
+    target: Target, retrieval: Retrieval, choice: Choice, skill: str, concept: str
+) -> tuple[ast.Skill, ast.Concept]:
+    g = choice.gains
+    taken = set(retrieval.taken)
+    v_now, v_next, v_full, v_gain, v_best = (fresh(n, taken) for n in ("now", "next", "full", "gain", "best"))
+    now, gain, best = ast.Var(v_now), ast.Var(v_gain), ast.Var(v_best)
+    binds = (
+        ast.Bind(v_now, algebra.fold(g.now)),
+        ast.Bind(v_next, algebra.fold(g.exec_next)),
+        ast.Bind(v_full, algebra.fold(g.full_next)),
+        ast.Bind(v_gain, ast.Call("-", (ast.Var(v_next), now))),
+        ast.Bind(v_best, ast.Call("max", (gain, ast.Call("-", (ast.Var(v_full), now))))),
+    )
+    umax = ast.Num(choice.umax)
+    veracity = ast.Cond(
+        (
+            ast.CondClause(ast.Call("<=", (gain, ast.Num(0.0))), ast.Num(0.0)),
+            ast.CondClause(ast.Call(">=", (best, umax)), ast.Num(1.0)),
+            ast.CondClause(ast.Sym("t"), ast.Call("/", (best, umax))),
+        )
+    )
+    used = set()
+    for b in binds:
+        used |= free_vars(b.expr)
+    keep = _kept(retrieval.elements, used, target.head_ids, g.control.entity_var)
+    id_value = target.concept.head.get("id")
+    # a process's :conditions weigh only its own term; when that term is the whole of
+    # what the control does, they are the affordance's conditions (docs/learning.md)
+    driving = [i for i in retrieval.instances if i.drives(g.control)]
+    conditions = driving[0].conditions if len(driving) == 1 else ()
+    affordance = ast.Concept(
+        head=ast.Pattern(concept, (ast.Slot("id", id_value),)),
+        elements=tuple(_pruned(p, used, keep) for p in keep),
+        conditions=conditions,
+        binds=binds,
+        veracity=veracity,
+    )
+    target_pattern = ast.Pattern(target.name, (ast.Slot("id", id_value),))
+    head_args = tuple(ast.Var(v) for v in target.head_ids)
+    ids = {_id(p) for p in keep}
+    new = ast.Skill(
+        head=ast.Head(skill, head_args),
+        elements=tuple(_skeleton(p, ids) for p in keep),
+        conditions=(ast.Pattern(concept, (ast.Slot("id", id_value),)),),
+        control=(
+            ast.Pattern(
+                g.control.entity_type,
+                (
+                    ast.Slot("id", ast.Var(g.control.entity_var)),
+                    ast.Slot(g.control.attr, ast.Sym("+" if g.sign > 0 else "-")),
+                ),
+            ),
+        ),
+        target=ast.Not(target_pattern) if target.negated else target_pattern,
+    )
+    return new, affordance
+
+
+def _id(p: ast.Pattern) -> str | None:
+    v = p.get("id")
+    return v.name if isinstance(v, ast.Var) else None
+
+
+def _kept(elements, used: set[str], head_ids, control_var: str) -> list[ast.Pattern]:
+    """Elements carrying the head's ids, the control's entity, a used attribute, or
+    linking to a kept element (so `^room ?r` keeps its heater)."""
+    keep = [
+        p
+        for p in elements
+        if _id(p) in head_ids
+        or _id(p) == control_var
+        or any(isinstance(s.value, ast.Var) and s.value.name in used for s in p.slots if s.attr != "id")
+    ]
+    return [p for p in elements if p in keep]
+
+
+def _pruned(p: ast.Pattern, used: set[str], keep: list[ast.Pattern]) -> ast.Pattern:
+    """Drop attribute slots the affordance does not read; ids, constants and links stay."""
+    ids = {_id(k) for k in keep}
+    slots = tuple(
+        s
+        for s in p.slots
+        if s.attr == "id" or not isinstance(s.value, ast.Var) or s.value.name in used or s.value.name in ids
+    )
+    return ast.Pattern(p.type, slots)
+
+
+def _skeleton(p: ast.Pattern, ids: set[str | None]) -> ast.Pattern:
+    """A skill element: ids, constants and links between elements (§4.2 puts {B} in the
+    skill's :elements; pug keeps the numbers in the affordance, see docs/learning.md)."""
+    slots = tuple(
+        s
+        for s in p.slots
+        if s.attr == "id" or not isinstance(s.value, ast.Var) or (s.value.name in ids and s.value.name is not None)
+    )
+    return ast.Pattern(p.type, slots)

@@ -1,0 +1,80 @@
+"""Stage 1 of learning, target analysis (paper §4.2, preliminary steps 2-4).
+
+From a goal on concept T (maybe negated): T's :veracity read through its :binds, its
+*graded core* (the expression the veracity clips, pug/algebra.py; ``1 - core`` for a
+negated goal), the clipped veracity itself (the executed control step depends on it,
+§3.1), T's elements and which attribute of which element each variable of the core
+reads. Pure: it reads the knowledge base and returns a `Target`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from pug import algebra
+from pug.expr import free_vars
+from pug.memory import KnowledgeBase
+from pug.state import Goal
+from pug.syntax import ast
+
+
+class LearningFailure(Exception):
+    """Why no skill could be learned for a goal (printed and traced, never raised out)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Target:
+    concept: ast.Concept
+    negated: bool
+    head_ids: tuple[str, ...]
+    core: ast.Expr  # graded core, in T's variables (1 - core for a negated goal)
+    veracity: ast.Expr  # the veracity V the skill's control step (1 - V) reads, clipped to [0, 1]
+    elements: tuple[ast.Pattern, ...]
+    reads: tuple[tuple[str, int, str], ...]  # (variable, element index, attribute) the core reads
+    taken: frozenset[str]  # every variable name T uses: fresh names avoid them
+
+    @property
+    def name(self) -> str:
+        return self.concept.name
+
+    def read_at(self) -> dict[tuple[int, str], str]:
+        return {(i, attr): var for var, i, attr in self.reads}
+
+
+def analyse_target(kb: KnowledgeBase, goal: Goal) -> Target:
+    concept = kb.concepts.get(goal.predicate)
+    if concept is None:
+        raise LearningFailure(f"{goal.text()}: no concept defines '{goal.predicate}'")
+    if concept.veracity is None:
+        raise LearningFailure(f"{goal.text()}: concept '{concept.name}' has no :veracity to analyse")
+    head_ids = tuple(algebra.id_vars(concept.head.get("id")))
+    if not head_ids:
+        raise LearningFailure(f"{goal.text()}: concept '{concept.name}' has no ^id variables in its head")
+    full = algebra.inline_binds(concept.veracity, concept.binds)
+    core = algebra.graded_core(full)
+    veracity = algebra.clip01(full)
+    if goal.negated:
+        core = ast.Call("-", (ast.Num(1.0), core))
+        veracity = ast.Call("-", (ast.Num(1.0), veracity))
+    reads: dict[str, tuple[int, str]] = {}
+    for var in sorted(free_vars(core)):
+        for i, p in enumerate(concept.elements):
+            for slot in p.slots:
+                if slot.attr != "id" and isinstance(slot.value, ast.Var) and slot.value.name == var:
+                    reads.setdefault(var, (i, slot.attr))
+    if not reads:
+        raise LearningFailure(f"{goal.text()}: the veracity of '{concept.name}' reads no attribute of its elements")
+    taken = set()
+    for p in (concept.head, *concept.elements):
+        taken |= set(algebra.pattern_vars(p))
+    taken |= {b.var for b in concept.binds}
+    return Target(
+        concept=concept,
+        negated=goal.negated,
+        head_ids=head_ids,
+        core=core,
+        veracity=veracity,
+        elements=concept.elements,
+        reads=tuple((v, i, a) for v, (i, a) in sorted(reads.items())),
+        taken=frozenset(taken),
+    )
