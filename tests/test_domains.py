@@ -28,13 +28,6 @@ NAMES = [p.stem for p in DOMAINS]
 
 # domain -> what the learner on main lacks for it (the case of issue 9)
 LEARNER_GAPS: dict[str, str] = {
-    "sprinkler": "case 1: the pump's effect is gated by a valve at 0 now",
-    "dimmer": "case 3: ?umax from the current state saturates the affordance",
-    "solar": "case 3: ?umax from the current state saturates the affordance",
-    "thermostat-cool": "case 2/4: the sign from the state; a full step overshoots the set-point",
-    "tuner": "case 4: a full step overshoots the peak",
-    "focus": "case 4/2: a full step overshoots the peak, then the other sign",
-    "heater-link": "case 5: the ^room link is lost in unification",
     "two-tanks": "case 5: the pump's ^from/^to links",
     "tea": "case 6: a target with :conditions and no :veracity",
     "bath": "case 6: a target's :conditions; processes with :conditions",
@@ -42,8 +35,6 @@ LEARNER_GAPS: dict[str, str] = {
     "joint": "case 7: control -> rate -> level, two goals held together",
     "kiln": "case 2/6/7: heat through a chain, then cool",
 }
-# every learned file of a one-file domain lacks the include of its domain (case 9)
-CHECK_ALONE_GAP = "case 9: the learned file of a one-file domain does not include it"
 
 
 def _case_marks(name: str, *extra: str) -> list:
@@ -148,7 +139,7 @@ def test_learns_from_scratch_and_reaches_the_goal(domain, learned):
     assert out.exists()
 
 
-@pytest.mark.parametrize("domain", params(CHECK_ALONE_GAP))
+@pytest.mark.parametrize("domain", params())
 def test_the_learned_file_checks_on_its_own(domain, learned):
     outcome, out = learned(domain)
     assert _reached(outcome), "learning did not reach the goal"

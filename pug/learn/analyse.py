@@ -151,12 +151,14 @@ def ranges(kb: KnowledgeBase, target: Target, retrieval: Retrieval, env: dict) -
     """variable -> [lo, hi] it can reach (docs/learning.md, "The bound ?umax"):
 
     * an attribute no process changes stays where it is;
-    * one some process changes spans its current value, 0 and every constant the
-      target's veracity compares it with;
+    * one some process changes spans its current value, 0, every constant the
+      target's veracity compares it with, and where its own increment vanishes with
+      the control at either extreme (a valve cranked open stops at 1: ``(* 0.2 ?k (- 1
+      ?o))``), when that increment reads nothing else;
     * one a control drives at a rate that does not depend on it (a turn changing an
       angle, a force moving a cart) can be pushed anywhere: the span is widened by
       WIDE either way."""
-    changeable, free = _changeable(kb)
+    changeable, free, roots = _changeable(kb)
     landmarks = _landmarks(target.concept)
     box: dict[str, tuple[float, float]] = {}
     for p in retrieval.elements:
@@ -171,7 +173,7 @@ def ranges(kb: KnowledgeBase, target: Target, retrieval: Retrieval, env: dict) -
             if (p.type, slot.attr) not in changeable:
                 box[var] = (value, value)
                 continue
-            points = [value, 0.0, *landmarks.get(var, ())]
+            points = [value, 0.0, *landmarks.get(var, ()), *roots.get((p.type, slot.attr), ())]
             lo, hi = min(points), max(points)
             if (p.type, slot.attr) in free:
                 lo, hi = lo - WIDE, hi + WIDE
@@ -179,10 +181,13 @@ def ranges(kb: KnowledgeBase, target: Target, retrieval: Retrieval, env: dict) -
     return box
 
 
-def _changeable(kb: KnowledgeBase) -> tuple[set[tuple[str, str]], set[tuple[str, str]]]:
-    """(type, attribute) pairs some process changes, and those a control drives freely."""
+def _changeable(kb: KnowledgeBase):
+    """(type, attribute) pairs some process changes, those a control drives freely, and
+    the values where an increment that reads only its own attribute vanishes."""
     changeable: set[tuple[str, str]] = set()
     free: set[tuple[str, str]] = set()
+    roots: dict[tuple[str, str], list[float]] = {}
+    library = FunctionLibrary(kb.functions)
     for process in kb.processes.values():
         own: dict[tuple[str, str], str] = {}
         ctl_vars = []
@@ -217,7 +222,31 @@ def _changeable(kb: KnowledgeBase) -> tuple[set[tuple[str, str]], set[tuple[str,
                     )
                     if c in free_vars(expr) and self_var not in free_vars(rate) and rate != ast.Num(0.0):
                         free.add((etype, slot.attr))
-    return changeable, free
+                    bound = next(
+                        (
+                            kb.control_max(q.type, s.attr)
+                            for q in process.elements
+                            for s in q.slots
+                            if s.value == ast.Var(c)
+                        ),
+                        None,
+                    )
+                    for u in (bound, -bound) if bound else ():
+                        root = _linear_root(algebra.substitute(expr, {c: ast.Num(u)}), self_var, library)
+                        if root is not None:
+                            roots.setdefault((etype, slot.attr), []).append(root)
+    return changeable, free, roots
+
+
+def _linear_root(expr: ast.Expr, var: str | None, library: FunctionLibrary) -> float | None:
+    """Where expr, a function of var alone, crosses 0 if it is linear in var."""
+    if var is None or free_vars(expr) != {var}:
+        return None
+    fn = compile_expr(expr, library)
+    e0, e1, e2 = (_safe(fn, {var: x}) for x in (0.0, 1.0, 2.0))
+    if e0 is None or e1 is None or e2 is None or abs(e1 - e0) < EPS or abs((e2 - e1) - (e1 - e0)) > 1e-9:
+        return None
+    return -e0 / (e1 - e0)
 
 
 def _landmarks(concept: ast.Concept) -> dict[str, list[float]]:

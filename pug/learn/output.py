@@ -8,25 +8,47 @@ from pathlib import Path
 
 from pug.errors import PugError, Span
 from pug.syntax import ast
+from pug.syntax.loader import parse_file
 from pug.syntax.printer import print_form
 
 HEADER = ";;; Knowledge learned by pug (pug learn). Edit freely; reload with --kb."
 
 
 def learned_source(session, out_path: Path | None) -> str:
-    """Every learned form as .pug, after includes of the knowledge it builds on."""
+    """Every learned form as .pug, after includes of the knowledge it builds on.
+
+    Includes are relative to the output file's folder (the current directory for
+    stdout). A scenario file that also holds knowledge (a one-file domain) is included
+    too, so the learned file checks on its own. When the output file is itself one of
+    the loaded knowledge files (``--kb L.pug -o L.pug``), its forms are kept ahead of
+    the new ones instead of being included, so nothing it held is lost."""
     kb = session.kb
     base = Path(out_path).resolve().parent if out_path is not None else Path.cwd()
+    me = Path(out_path).resolve() if out_path is not None else None
     lines = [HEADER, f";;; scenario {session.scenario.name} ({session.scenario_file})", ""]
-    for file in session.kb_files:
+    files = list(session.kb_files)
+    if _holds_knowledge(kb, session.scenario_file):
+        files.append(session.scenario_file)
+    kept: list[ast.Form] = []
+    for file in files:
         real = Path(file).resolve()
+        if real == me:
+            kept = [f for f in parse_file(real)[0].forms if not isinstance(f, ast.Include)]
+            continue
         rel = os.path.relpath(real, base)
         # a relative include keeps a project movable; far-away files are named absolutely
         lines.append(print_form(ast.Include(rel if rel.count("..") <= 2 else str(real))))
     text = "\n".join(lines) + "\n"
-    if kb.learned:
-        text += "\n" + "\n\n".join(print_form(f) for f in kb.learned) + "\n"
+    forms = [*kept, *kb.learned]
+    if forms:
+        text += "\n" + "\n\n".join(print_form(f) for f in forms) + "\n"
     return text
+
+
+def _holds_knowledge(kb, file: str) -> bool:
+    tables = (kb.functions, kb.controls, kb.concepts, kb.skills, kb.processes)
+    forms = [f for t in tables for f in t.values()] + list(kb.motives)
+    return any(f.span is not None and f.span.file == file for f in forms if f not in kb.learned)
 
 
 def write_learned(session, path: Path, *, force: bool = False) -> None:
