@@ -1,0 +1,221 @@
+"""§3.2's promise, as a property over every skill learned in the test domains
+(tests/domains/, issue 9 "Must show"):
+
+  * where a learned skill's affordance is > 0, executing that skill alone for one
+    step — its control set by the rule S x M x (1 - V), every other control at 0, the
+    kb's own processes as the dynamics (the `process` world) — raises the veracity of
+    its target;
+  * where the affordance is 0, that executed step does not raise it, and neither does
+    a full step (S x M) when nothing else moves the target (a target that drifts by
+    itself, a room leaking heat, may be raised by a full step a weaker one cannot beat).
+
+States are drawn around each scenario's entities: a state of the learning run (its
+start, or one on the way to the goal), then a walk of the kb's processes under random
+control values held for a few steps at a time (so the walk goes somewhere rather than
+dithering). Every state is one the domain can reach. Only targets strictly between 0 and 1 are judged (a clipped
+veracity cannot show progress). Learning runs once per domain; a domain the learner
+cannot learn yet fails its fixture and is xfail(strict=True), as in test_domains.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from test_domains import DOMAINS, LEARNER_GAPS
+
+from pug.beliefs import Inference, instantiate
+from pug.errors import PugError
+from pug.session import make_session
+from pug.state import StateProcessor
+from pug.syntax import ast
+from pug.worlds.process import ProcessWorld
+
+SEGMENTS = 6  # a walk holds up to this many control vectors ...
+HOLD = 10  # ... each for 1 to this many steps
+GAINED = 1e-12  # a rise smaller than this is rounding, not progress
+TINY = 1e-6  # an affordance this small cannot promise a rise that rounding would show
+
+# domains the learner solves whose learned skills break the promise
+PROPERTY_GAPS: dict[str, str] = {
+    "rudder": "case 4: near the set-point a full step overshoots, so the affordance is 0 where the executed step helps",
+    "thermostat-heat": "case 4: near the set-point a full step overshoots, so the affordance is 0 where the executed step helps",
+}
+
+
+@dataclass
+class Learned:
+    name: str
+    kb: object
+    world: ProcessWorld
+    inference: Inference
+    processor: StateProcessor
+    skills: list[str]
+    starts: list[dict]  # where walks begin: the states of the learning run
+    controls: list[tuple[object, str, float]]  # (entity id, attribute, max)
+
+
+_CACHE: dict[Path, Learned] = {}
+
+
+def prepare(session, skills: list[str]) -> Learned:
+    """What the property needs of a session whose knowledge is complete."""
+    kb = session.kb
+    world = ProcessWorld(session.scenario, kb)
+    inference = Inference(kb)
+    start = world.perceive()
+    # each state the run went through, as percepts (the world's history is by id)
+    starts = [
+        {etype: [{"id": e["id"], **seen[e["id"]]} for e in rows] for etype, rows in start.items()}
+        for seen in session.agent.world.history
+    ]
+    controls = [
+        (e["id"], attr, c.max)
+        for (etype, attr), c in sorted(kb.controls.items())
+        for e in start.get(etype, ())
+        if attr in e
+    ]
+    return Learned(session.scenario.name, kb, world, inference, StateProcessor(kb, inference), skills, starts, controls)
+
+
+def learned(domain: Path) -> Learned:
+    """Learn the domain from scratch once; its goal must be reached."""
+    if domain not in _CACHE:
+        session = make_session(domain, learn=True)
+        result = session.agent.run()
+        assert result.achieved, f"learning {domain.stem} did not reach the goal: {result.reason}"
+        _CACHE[domain] = prepare(session, [f.name for f in session.kb.learned if isinstance(f, ast.Skill)])
+    return _CACHE[domain]
+
+
+def step(d: Learned, percepts: dict, controls: dict) -> dict:
+    """One step of the process world from these percepts under these controls."""
+    world = d.world
+    world.entities = copy.deepcopy(percepts)
+    world.history = []
+    world.act(controls)
+    world.step()
+    return world.perceive()
+
+
+def walks(n_controls: int):
+    """Segments (control vector, steps held), each value a fraction of its maximum."""
+    vector = st.lists(st.floats(-1.0, 1.0), min_size=n_controls, max_size=n_controls)
+    return st.lists(st.tuples(vector, st.integers(1, HOLD)), max_size=SEGMENTS)
+
+
+def check_promise(d: Learned, begin: int, walk: list[tuple[list[float], int]]) -> int:
+    """Walk from the run's state `begin`, testing every learned skill's instances in
+    every state on the way; returns how many (intention, state) pairs were judged."""
+    percepts = d.starts[begin % len(d.starts)]
+    judged = judge(d, percepts)
+    for fractions, steps in walk:
+        controls = {(i, a): f * m for (i, a, m), f in zip(d.controls, fractions, strict=True)}
+        for _ in range(steps):
+            try:
+                percepts = step(d, percepts, controls)
+            except PugError:
+                return judged  # an expression fault far from the start: no state to judge
+            judged += judge(d, percepts)
+    return judged
+
+
+def judge(d: Learned, percepts: dict) -> int:
+    """Check the promise for every learned skill's instances in one state."""
+    try:
+        state = d.inference.infer(percepts)
+    except PugError:
+        return 0
+    judged = 0
+    for name in d.skills:
+        cskill = d.processor.skills[name]
+        for intention in cskill.instances(state):
+            target = intention.target
+            before = target.veracity(state)
+            if not 1e-9 < before < 1.0 - 1e-9:
+                continue
+            affordance = cskill.affordance(intention, state)
+            executed = d.processor.controls([intention], state)
+            after = target.veracity(d.inference.infer(step(d, percepts, executed)))
+            where = (name, intention.text(), percepts, affordance, before, after)
+            judged += 1
+            if affordance > TINY:
+                assert after > before + GAINED, ("affordance > 0 but the step does not help", where)
+            elif affordance == 0.0:
+                assert after <= before + GAINED, ("affordance 0 but the executed step helps", where)
+                still = target.veracity(d.inference.infer(step(d, percepts, {})))
+                if abs(still - before) <= GAINED:  # nothing else moves the target
+                    env = intention.bindings()
+                    full = {(instantiate(c.entity, env), c.attr): c.sign * c.max for c in cskill.controls}
+                    after_full = target.veracity(d.inference.infer(step(d, percepts, full)))
+                    assert after_full <= before + GAINED, ("affordance 0 but a full step helps", where, after_full)
+    return judged
+
+
+def _marks(name: str) -> list:
+    reason = LEARNER_GAPS.get(name) or PROPERTY_GAPS.get(name)
+    return [pytest.mark.xfail(reason=f"learner: {reason}", strict=True)] if reason else []
+
+
+def _property(d: Learned, examples: int = 100, judged: list | None = None):
+    """The hypothesis test over d; `judged` collects how many checks each example made."""
+
+    @settings(
+        max_examples=examples,
+        derandomize=True,
+        deadline=None,
+        database=None,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+    )
+    @given(begin=st.integers(0, len(d.starts) - 1), walk=walks(len(d.controls)))
+    def promise(begin, walk):
+        n = check_promise(d, begin, walk)
+        if judged is not None:
+            judged.append(n)
+
+    return promise
+
+
+@pytest.mark.parametrize("domain", [pytest.param(p, id=p.stem, marks=_marks(p.stem)) for p in DOMAINS])
+def test_learned_affordances_keep_the_promise(domain):
+    d = learned(domain)
+    assert d.skills
+    judged: list[int] = []
+    _property(d, judged=judged)()
+    assert sum(judged) >= 50, f"only {sum(judged)} judgements: the draws miss the states that matter"
+
+
+BAD = """
+(include "{domain}")
+(concept (always ^id (?r ?s)) :elements ((radio ^id ?r) (station ^id ?s)) :veracity 1.0)
+(skill (tune-down-anyway ?r ?s)
+  :elements ((radio ^id ?r) (station ^id ?s))
+  :conditions ((always ^id (?r ?s)))
+  :control ((radio ^id ?r ^knob -))
+  :target (tuned ^id (?r ?s)))
+(concept (never ^id (?r ?s)) :elements ((radio ^id ?r) (station ^id ?s)) :veracity 0.0)
+(skill (tune-up-never ?r ?s)
+  :elements ((radio ^id ?r) (station ^id ?s))
+  :conditions ((never ^id (?r ?s)))
+  :control ((radio ^id ?r ^knob +))
+  :target (tuned ^id (?r ?s)))
+"""
+
+
+@pytest.mark.parametrize(
+    ("skill", "message"),
+    [("tune-down-anyway", "affordance > 0 but the step does not help"), ("tune-up-never", "affordance 0 but")],
+)
+def test_the_property_catches_a_false_affordance(tmp_path, skill, message):
+    """The check can fail: a skill that claims to help everywhere (tuning down below
+    the station) and one that claims never to help (tuning up) are both caught."""
+    domain = next(p for p in DOMAINS if p.stem == "tuner")
+    bad = tmp_path / "bad.pug"
+    bad.write_text(BAD.format(domain=domain))
+    d = prepare(make_session(domain, [bad], learn=False), [skill])
+    with pytest.raises(AssertionError, match=message):
+        _property(d, examples=50)()
