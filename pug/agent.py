@@ -195,7 +195,8 @@ class Agent:
             return self._finish(state, {}, [], False, "cycle limit")
         if self.world.out_of_fuel():
             self._emit_cycle(state, {}, [], ended=True)
-            return self._finish(state, {}, [], False, "out of fuel")
+            # a world that ends for another reason (a Gymnasium episode) says why
+            return self._finish(state, {}, [], False, getattr(self.world, "stop_reason", "out of fuel"))
         self._failing_before, self._failing_now = self._failing_now | self._failing_before, set()
         planned, trees, state = self._plan(percepts, state)
         self._failing_before = self._failing_now

@@ -85,19 +85,39 @@ class Agent:
             inner = _UserWorld(world)
         if max_cycles is not None and (not isinstance(max_cycles, int) or max_cycles < 1):
             raise PugError(None, f"max_cycles must be a positive integer, not {max_cycles!r}")
-        tracer = Trace(trace)
-        learner = None
+        self._inner_world = inner
+        self._trace = Trace(trace)
+        self._learner = None
         if learn:
             from pug.learn import Learner  # sympy and the learner only when learning
 
-            learner = Learner(kb, scenario=self.scenario.name, trace=tracer)
-        self._agent = _Agent(kb, self.scenario, inner, learner=learner, trace=tracer, max_cycles=max_cycles)
+            self._learner = Learner(kb, scenario=self.scenario.name, trace=self._trace)
+        self._max_cycles = max_cycles
+        self.episode = 1
+        self._start()
+
+    def _start(self) -> None:
+        self._agent = _Agent(
+            self.kb,
+            self.scenario,
+            self._inner_world,
+            learner=self._learner,
+            trace=self._trace,
+            max_cycles=self._max_cycles,
+        )
+
+    def reset(self) -> None:
+        """Start a new episode: the world's reset(), then a fresh run from cycle 0 that
+        keeps everything learned so far (in kb)."""
+        self._inner_world.reset()
+        self.episode += 1
+        self._start()
 
     def step(self) -> CycleRecord:
         """One decision cycle: .cycle, .beliefs {text: veracity}, .intentions [text],
         .controls {(entity id, attribute): value}; .done on the cycle that ends the run."""
         if self._agent.result is not None:
-            raise PugError(None, f"the run is over ({self._agent.result.reason}); build a new pug.Agent to run again")
+            raise PugError(None, f"the run is over ({self._agent.result.reason}); agent.reset() starts another episode")
         return self._agent.step()
 
     def run(self) -> RunResult:
@@ -161,9 +181,13 @@ class _UserWorld:
         self.world = world
         self.name = type(world).__name__
         self._last: dict = {}
-        reset = getattr(world, "reset", None)
-        if callable(reset):
-            reset()
+
+    def reset(self) -> None:
+        reset = getattr(self.world, "reset", None)
+        if not callable(reset):
+            raise PugError(None, f"the world {self.name} has no reset() method: it cannot start a new episode")
+        reset()
+        self._last = {}
 
     def perceive(self):
         percepts = self.world.perceive()
@@ -207,6 +231,10 @@ class _UserWorld:
     def out_of_fuel(self) -> bool:
         check = getattr(self.world, "out_of_fuel", None)
         return bool(check()) if callable(check) else False
+
+    @property
+    def stop_reason(self) -> str:
+        return str(getattr(self.world, "stop_reason", "out of fuel"))
 
 
 def _plain(v):

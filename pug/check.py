@@ -35,7 +35,7 @@ from pug.syntax import ast
 from pug.syntax.loader import Loader
 
 RANDOM_OPS = {"uniform": (2, 2), "integer": (2, 2), "choice": (1, None)}  # families only
-KNOWN_WORLDS = ("rover2d", "process")
+KNOWN_WORLDS = ("rover2d", "process", "gym")
 MISMATCH = "$MISMATCH"
 RESERVED = frozenset(PRIMITIVES) | {"cond"}  # operator names a `function` may not take
 

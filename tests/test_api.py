@@ -95,7 +95,13 @@ def test_a_world_written_in_python_is_learned_from_scratch(drone_file):
 
 def test_what_one_agent_learned_serves_the_next(drone_file):
     kb = pug.load(drone_file)
-    pug.Agent(kb, world=Drone(seed=1)).run()
+    world = Drone(seed=1)
+    agent = pug.Agent(kb, world=world)
+    assert agent.run().achieved
+    agent.reset()  # a second episode: the world back at the ground, the learned skill kept
+    assert world.altitude == 0.0 and agent.cycle == 0 and agent.episode == 2
+    second = agent.run()
+    assert second.achieved and len(kb.learned) == 2
     again = pug.Agent(kb, world=Drone(seed=2), learn=False).run()
     assert again.achieved and again.learned_skills == ["climb-plus-to-drone-at"]  # kb's learned forms
     assert len(kb.learned) == 2  # nothing new

@@ -39,7 +39,8 @@ class World(Protocol):
         ...
 
     def reset(self) -> None:
-        """Optional: back to the initial state. The agent calls it once, when built."""
+        """Optional: back to the initial state (a new episode). pug.Agent.reset() calls
+        it; an agent is built on the world as it is."""
 
     def truth(self) -> dict[object, dict] | None:
         """Optional: ground-truth entities for the trace, id -> attributes. Without it

@@ -1,0 +1,132 @@
+"""Gymnasium both ways (extra pug[gym]): every bundled scenario as a gymnasium.Env that
+passes check_env, and pug as the agent in a Gymnasium env (Pendulum-v1) through the
+`gym` world, mapped in .pug."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+gymnasium = pytest.importorskip("gymnasium")
+
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+
+import pug  # noqa: E402
+import pug.gym  # noqa: E402
+
+SCENARIOS = sorted(pug.bundled("scenarios").glob("*.pug"))
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_every_bundled_scenario_passes_check_env(path):
+    env = pug.gym.ScenarioEnv(path)
+    with warnings.catch_warnings():
+        # what check_env only advises: Box bounds of +-inf and actions not in [-1, 1]
+        warnings.filterwarnings("ignore", message=".*(infinity|normalized space).*")
+        check_env(env, skip_render_check=True)
+    assert env.observation_space.shape == (len(env.observation_names),)
+    assert env.action_space.shape == (len(env.action_names),)
+
+
+def test_the_action_box_is_the_declared_controls_and_their_max():
+    env = pug.gym.ScenarioEnv("approach")  # a bundled scenario by name
+    assert env.action_names == ["R1.move-rate", "R1.turn-rate"]
+    assert list(env.action_space.high) == pytest.approx([0.1, 5.0])  # kb/rover.pug
+    assert list(env.action_space.low) == pytest.approx([-0.1, -5.0])
+    obs, info = env.reset(seed=0)
+    names = dict(zip(env.observation_names, obs, strict=True))
+    assert names["O1.distance"] == pytest.approx(3.0) and names["O1.angle"] == pytest.approx(0.0)
+    assert info["goals"] == {"(robot-at ^id (R1 O1))": pytest.approx(0.755)}
+
+
+def cart_policy(obs, names):
+    gap = obs[names.index("M1.position")] - obs[names.index("C1.position")]
+    return np.array([np.clip(10.0 * gap, -1.0, 1.0)], dtype=np.float32)
+
+
+def test_a_policy_reaching_the_goal_terminates_with_the_motive_as_reward():
+    env = pug.gym.ScenarioEnv(pug.bundled("scenarios/cart.pug"))
+    obs, _ = env.reset(seed=1)
+    rewards, terminated, truncated = [], False, False
+    while not (terminated or truncated):
+        obs, reward, terminated, truncated, info = env.step(cart_policy(obs, env.observation_names))
+        rewards.append(reward)
+        # the motive pays 10 x the veracity of (cart-at ^id (C1 M1)) (kb/cart.pug)
+        assert reward == pytest.approx(10.0 * info["goals"]["(cart-at ^id (C1 M1))"])
+    assert terminated and info["achieved"] and not truncated
+    assert rewards[-1] >= 10.0 * 0.99 and rewards[0] < rewards[-1]
+    assert info["cycle"] == len(rewards) < 1000
+
+
+def test_the_cycle_limit_truncates_and_actions_are_clipped():
+    env = pug.gym.ScenarioEnv("cart")
+    env.reset(seed=0)
+    steps = 0
+    truncated = terminated = False
+    while not (terminated or truncated):
+        obs, _r, terminated, truncated, _ = env.step(np.array([-5.0], dtype=np.float32))  # clipped to -1
+        steps += 1
+    assert truncated and not terminated and steps == 1000  # scenarios/cart.pug :max-cycles
+    assert obs[env.observation_names.index("C1.force")] == -1.0
+
+
+def test_episodes_are_deterministic():
+    def episode(seed):
+        env = pug.gym.ScenarioEnv("avoid-obstacles")
+        env.action_space.seed(seed)
+        out = [env.reset(seed=seed)[0]]
+        for _ in range(50):
+            out.append(env.step(env.action_space.sample())[0])
+        return np.array(out)
+
+    assert np.array_equal(episode(3), episode(3))
+    assert not np.array_equal(episode(3), episode(4))
+
+
+# ------------------------------------------------------------ pug as the agent
+
+
+def angle(obs_or_entity):
+    return math.atan2(obs_or_entity["sin"], obs_or_entity["cos"])
+
+
+def test_pug_holds_pendulum_upright_in_the_first_episode():
+    kb = pug.load(pug.bundled("scenarios/pendulum.pug"), pug.bundled("kb/pendulum-skills.pug"))
+    agent = pug.Agent(kb, learn=False)  # hand-written skills: chains are not learned yet
+    first = agent.step()
+    assert set(first.controls) == {("P1", "torque")}
+    result = agent.run()
+    assert result.achieved and result.cycles < 60
+    env = agent.world.env.unwrapped  # the Pendulum-v1 the world drove
+    theta, speed = env.state
+    assert abs(theta) <= 0.2 * 0.01 + 1e-6 and abs(speed) <= 0.01 + 1e-6  # upright at 0.99
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_from_any_small_angle(seed):
+    kb = pug.load(pug.bundled("scenarios/pendulum.pug"), pug.bundled("kb/pendulum-skills.pug"))
+    env = gymnasium.make("Pendulum-v1")
+    world = pug.gym.env_world(kb, env, seed=100 + seed)  # a different start each time
+    agent = pug.Agent(kb, world=world, learn=False)
+    assert agent.run().achieved
+    first = (world.history[0]["P1"]["cos"], world.history[0]["P1"]["sin"])
+    agent.reset()  # a second episode, from the next seed's start
+    assert agent.run().achieved and agent.episode == 2
+    assert (world.history[0]["P1"]["cos"], world.history[0]["P1"]["sin"]) != first
+
+
+def test_mapping_mistakes_are_reported_at_the_scenario(tmp_path):
+    text = pug.bundled("scenarios/pendulum.pug").read_text(encoding="utf-8")
+    include = str(pug.bundled("kb/pendulum.pug"))
+    bad = tmp_path / "bad.pug"
+    bad.write_text(text.replace('"../kb/pendulum.pug"', f'"{include}"').replace("(observation 2)", "(observation 7)"))
+    kb = pug.load(bad)
+    with pytest.raises(pug.PugError, match=r"\(observation 7\), but the observation has 3 elements") as err:
+        pug.Agent(kb)
+    assert err.value.span.file.endswith("bad.pug")
+    bad.write_text(text.replace('"../kb/pendulum.pug"', f'"{include}"').replace("Pendulum-v1", "CartPole-v1"))
+    with pytest.raises(pug.PugError, match="continuous"):
+        pug.Agent(pug.load(bad))
