@@ -302,7 +302,7 @@ def test_scenarios(check):
         """
     )
     assert messages(found) == [
-        "unknown world 'rover-2d': :world is rover2d or process (did you mean 'rover2d'?)",
+        "unknown world 'rover-2d': :world is rover2d or process or gym (did you mean 'rover2d'?)",
         "two entities have ^id R1 (first at t.pug:5:14)",
         "an entity needs ^id, e.g. (robot ^id R1 ...)",
         "a scenario goal must be a concept instance with constant ids, not ?o",

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from pug.beliefs import BeliefState
 from pug.state import StateProcessor, apply_increments, with_controls
 from pug.syntax import ast
-from pug.worlds import WORLDS, ProcessWorld, Rover2D
+from pug.worlds import WORLDS, GymWorld, ProcessWorld, Rover2D
 from pug.worlds.rover2d import wrap180
 
 
@@ -47,7 +47,7 @@ def step(world, move=0.0, turn=0.0):
 
 
 def test_worlds_are_registered():
-    assert WORLDS == {"rover2d": Rover2D, "process": ProcessWorld}
+    assert WORLDS == {"rover2d": Rover2D, "process": ProcessWorld, "gym": GymWorld}
 
 
 # ---------------------------------------------------------------- rover2d perception
