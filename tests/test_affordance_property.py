@@ -41,10 +41,7 @@ GAINED = 1e-12  # a rise smaller than this is rounding, not progress
 TINY = 1e-6  # an affordance this small cannot promise a rise that rounding would show
 
 # domains the learner solves whose learned skills break the promise
-PROPERTY_GAPS: dict[str, str] = {
-    "rudder": "case 4: near the set-point a full step overshoots, so the affordance is 0 where the executed step helps",
-    "thermostat-heat": "case 4: near the set-point a full step overshoots, so the affordance is 0 where the executed step helps",
-}
+PROPERTY_GAPS: dict[str, str] = {}
 
 
 @dataclass
