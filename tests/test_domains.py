@@ -34,6 +34,8 @@ LEARNER_GAPS: dict[str, str] = {
     "momentum": "case 7: control -> rate -> level",
     "joint": "case 7: control -> rate -> level, two goals held together",
     "kiln": "case 2/6/7: heat through a chain, then cool",
+    "reservoir": "case 7: control -> rate -> level",
+    "shower": "case 5: the tap is not in the affordance's ^id, so the skill runs the cold tap",
 }
 
 
@@ -154,3 +156,53 @@ def test_a_reload_reaches_the_goal_without_learning(domain, learned, tmp_path):
     r = pug("run", domain, "--kb", out, "--no-learn", "-q", trace=tmp_path / "t.jsonl")
     assert _reached(r), (r.output, r.summary)
     assert not r.learned_events()
+
+
+# ---------------------------------------------------------------- incremental and order-free
+
+
+def test_a_skill_for_one_sign_never_blocks_the_other(learned, tmp_path):
+    """Case 2: with what was learned for a room too cold loaded, a room too hot learns
+    the other sign (and reuses nothing that would heat it further)."""
+    base = HERE / "thermostat-heat.pug"
+    outcome, out = learned(base)
+    assert _reached(outcome), "learning did not reach the goal"
+    hot = tmp_path / "too-hot.pug"
+    hot.write_text(
+        f'(include "{base}")\n(scenario too-hot :world process\n'
+        "  :entities ((room ^id K1 ^temperature 28.0 ^outside 8.0) (heat-pump ^id H1 ^room K1))\n"
+        "  :goals ((comfortable ^id K1)) :threshold 0.9 :max-cycles 200)\n"
+    )
+    r = pug("learn", hot, "--kb", out, "-o", tmp_path / "more.pug", "-q", trace=tmp_path / "t.jsonl")
+    assert _reached(r), (r.output, r.summary)
+    skills = [e for e in r.learned_events() if e["kind"] == "skill"]
+    assert skills and all("^power -" in e["source"] for e in skills), [e["source"] for e in skills]
+
+
+REORDERED = [(HERE / p.name.replace("-reordered", ""), p) for p in DOMAINS if p.stem.endswith("-reordered")]
+
+
+def _skill_shapes(outcome: Outcome) -> list[str]:
+    """Learned skills up to names: their :control and :target lines, variables blanked."""
+    return sorted(
+        re.sub(r"\?[\w-]+", "?", line.strip())
+        for e in outcome.learned_events()
+        if e["kind"] == "skill"
+        for line in e["source"].splitlines()
+        if line.strip().startswith((":control", ":target"))
+    )
+
+
+@pytest.mark.parametrize(
+    ("base", "reordered"),
+    [pytest.param(b, r, id=r.stem, marks=_case_marks(b.stem) + _case_marks(r.stem)) for b, r in REORDERED],
+)
+def test_the_order_of_elements_never_changes_the_result(base, reordered, learned):
+    """Case 5: a domain and its copy with every :elements list (and the entities) in
+    the other order learn the same skills up to names and run the same number of
+    cycles."""
+    a, _ = learned(base)
+    b, _ = learned(reordered)
+    assert _reached(a) and _reached(b)
+    assert a.summary["cycles"] == b.summary["cycles"]
+    assert _skill_shapes(a) and _skill_shapes(a) == _skill_shapes(b)
