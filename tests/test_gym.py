@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +19,7 @@ import pug  # noqa: E402
 import pug.gym  # noqa: E402
 
 SCENARIOS = sorted(pug.bundled("scenarios").glob("*.pug"))
+HERE = Path(__file__).resolve().parent
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
@@ -130,3 +132,25 @@ def test_mapping_mistakes_are_reported_at_the_scenario(tmp_path):
     bad.write_text(text.replace('"../kb/pendulum.pug"', f'"{include}"').replace("Pendulum-v1", "CartPole-v1"))
     with pytest.raises(pug.PugError, match="continuous"):
         pug.Agent(pug.load(bad))
+
+
+def test_pendulum_is_learned_from_scratch_in_the_first_episode():
+    kb = pug.load(pug.bundled("scenarios/pendulum.pug"))  # no skills
+    agent = pug.Agent(kb)  # the scenario's seed 0
+    result = agent.run()
+    assert result.achieved
+    assert sorted(result.learned_skills) == ["torque-minus-to-upright", "torque-plus-to-upright"]
+    theta, speed = agent.world.env.unwrapped.state
+    assert abs(theta) <= 0.002 + 1e-6 and abs(speed) <= 0.01 + 1e-6
+
+
+def test_mountain_car_is_beyond_one_step_affordances():
+    """A documented limit (docs/api.md): pushing toward the flag is all a one-step
+    affordance can favour, and the engine is weaker than the slope. If this starts to
+    reach the flag (chains, planning over many steps), update the docs."""
+    agent = pug.Agent(pug.load(HERE / "gym" / "mountain-car.pug"))
+    result = agent.run()
+    assert not result.achieved
+    assert result.learned_skills == ["force-plus-to-at-flag"]  # toward the flag, never away
+    positions = [h["C1"]["position"] for h in agent.world.history]
+    assert max(positions) < -0.3  # up the slope a little, then rolled back
