@@ -249,5 +249,16 @@ def explain(trace, cycle, at_stop) -> None:
         click.echo(line)
 
 
+@main.command()
+@click.argument("trace", type=click.Path())
+@click.option("-o", "--output", type=click.Path(), required=True, help="The HTML file to write.")
+@user_errors
+def view(trace, output) -> None:
+    """Write one self-contained HTML page to scrub through the run in TRACE."""
+    from pug.view import write_view
+
+    write_view(trace, output)
+
+
 if __name__ == "__main__":
     main()

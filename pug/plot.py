@@ -1,24 +1,31 @@
-"""Drawing a run (`pug run --plot FILE.png|.svg`), in the style of the paper's Figure 1.
+"""Drawing a run (`pug run --plot FILE.png|.svg`).
 
-For worlds with positions (rover2d): the 10 x 10 world, each target as a large filled
-circle and each obstacle as a smaller filled circle (both drawn at their true radii),
-the robot's trajectory as clear circles of the robot's radius, one every time it has
-moved about a radius, and labels with the object ids. For worlds without positions
-(process): each numeric attribute of each entity over the cycles, one panel an entity.
+Two parts. The world, in the style of the paper's Figure 1: for worlds with positions
+(rover2d) the 10 x 10 world, each target as a large filled circle and each obstacle as
+a smaller filled circle (both at their true radii), the robot's trajectory as clear
+circles of the robot's radius, one every time it has moved about a radius, collisions
+as red crosses, and labels with the object ids; for worlds without positions
+(process) every numeric attribute of every entity over the cycles, one panel an
+entity. Then, over time (from the run's records: the event bus during `pug run`, or
+a trace file): the goals' veracities (solid) and the planned intentions' affordances
+(dashed) with the achievement threshold, each control attribute, and a strip per
+intention showing the cycles it ran. The title says the outcome.
 
-The trajectory comes, in order of preference, from the agent's `history`, the world's
-`history` (a list of per-cycle `truth()` dicts; both worlds keep one), or the trace file
-written during the run. Matplotlib's object API is used with the Agg canvas, so no
-display is needed and no global backend is changed.
+The trajectory comes, in order of preference, from the records, the agent's or the
+world's `history` (a list of per-cycle `truth()` dicts), or the trace file.
+Matplotlib's object API is used with the Agg canvas, so no display is needed and no
+global backend is changed.
 """
 
 from __future__ import annotations
 
-import json
 import math
+import textwrap
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from pug.errors import PugError
+from pug.trace import read_records
 
 FORMATS = ("png", "svg", "pdf")
 # the records a plot is drawn from (pug.events kinds)
@@ -28,6 +35,8 @@ TARGET_COLOUR = "#2b6a3a"
 OBSTACLE_COLOUR = "#8c2d2d"
 OTHER_COLOUR = "#777777"
 ROBOT_COLOUR = "#1f4e9c"
+COLLISION_COLOUR = "#d62728"
+THRESHOLD_COLOUR = "#444444"
 
 
 def check_plot_path(path) -> str:
@@ -48,12 +57,17 @@ def check_plot_path(path) -> str:
 
 
 def plot_run(session, path, trace_path=None, records=None) -> None:
-    """Draw the run of `session` to `path` (.png, .svg or .pdf)."""
+    """Draw the run of `session` to `path` (.png, .svg or .pdf), over time too when the
+    run's records (or a trace file) are at hand."""
     fmt = check_plot_path(path)
     path = Path(path)
-    history = run_history(session, trace_path)
-    title = _title(session, len(history) - 1)
-    fig = plot_history(history, title=title, world=getattr(session.scenario, "world", None))
+    if records is None and trace_path is not None:
+        records = read_records(trace_path)
+    timeline = Timeline.of(records) if records else None
+    history = timeline.history if timeline and timeline.history else run_history(session, None)
+    world = getattr(getattr(session, "scenario", None), "world", None)
+    title = _title(session, timeline, len(history) - 1)
+    fig = plot_history(history, title=title, world=world, timeline=timeline)
     try:
         fig.savefig(path, format=fmt, dpi=120)
     except OSError as exc:
@@ -68,49 +82,183 @@ def run_history(session, trace_path=None) -> list[dict]:
         if history:
             return [_str_keys(h) for h in history]
     if trace_path is not None:
-        history = read_trace(trace_path)
+        history = Timeline.of(read_records(trace_path)).history
         if history:
             return history
     world = getattr(agent, "world", None)
     return [_str_keys(world.truth())] if world is not None else []
 
 
-def read_trace(trace_path) -> list[dict]:
-    """The `entities` of every `cycle` record of a trace file, in order."""
-    out = []
-    try:
-        with open(trace_path, encoding="utf-8") as stream:
-            for line in stream:
-                line = line.strip()
-                if not line:
-                    continue
-                record = json.loads(line)
-                if record.get("type") == "cycle":
-                    out.append(record.get("entities", {}))
-    except OSError as exc:
-        raise PugError(None, f"cannot read trace {trace_path}: {exc.strerror or exc}") from None
-    except json.JSONDecodeError as exc:
-        raise PugError(None, f"trace {trace_path} is not JSON lines: {exc}") from None
-    return out
+@dataclass
+class Timeline:
+    """A run over time, gathered from its records."""
+
+    cycles: list[int] = field(default_factory=list)
+    history: list[dict] = field(default_factory=list)  # entities per cycle
+    goals: dict[str, list[float]] = field(default_factory=dict)
+    affordances: dict[str, list[float | None]] = field(default_factory=dict)
+    controls: dict[str, list[float]] = field(default_factory=dict)  # "R1 ^turn-rate" -> values
+    ran: dict[str, list[int]] = field(default_factory=dict)  # intention -> cycles it ran
+    collisions: list[tuple[int, list]] = field(default_factory=list)
+    threshold: float | None = None
+    outcome: str | None = None
+
+    @classmethod
+    def of(cls, records: list[dict]) -> Timeline:
+        t = cls()
+        cycle_records = [r for r in records if r["type"] == "cycle"]
+        for k, r in enumerate(cycle_records):
+            t.cycles.append(r["cycle"])
+            t.history.append(r.get("entities", {}))
+            for g in r.get("goals", []):
+                t.goals.setdefault(g["goal"], [math.nan] * k).append(g["veracity"])
+            for name, a in r.get("affordances", {}).items():
+                t.affordances.setdefault(name, [None] * k).append(a)
+            for ident, attrs in r.get("controls", {}).items():
+                for attr, v in attrs.items():
+                    t.controls.setdefault(f"{ident} ^{attr}", [0.0] * k).append(v)
+            for name in r.get("intentions", []):
+                t.ran.setdefault(name, []).append(r["cycle"])
+            for series, pad in ((t.goals, math.nan), (t.affordances, None), (t.controls, 0.0)):
+                for values in series.values():
+                    if len(values) < k + 1:
+                        values.append(pad)
+        for r in records:
+            if r["type"] == "header":
+                t.threshold = r.get("options", {}).get("threshold")
+            elif r["type"] == "collision":
+                t.collisions.append((r["cycle"], r["entities"]))
+            elif r["type"] == "summary":
+                t.outcome = outcome_text(r)
+        return t
 
 
-def plot_history(history: list[dict], *, title: str = "", world: str | None = None):
-    """A matplotlib Figure of the run (spatial if entities have x and y)."""
+def outcome_text(summary: dict) -> str:
+    n = summary.get("collisions", 0)
+    crash = f", {n} collision{'s' if n != 1 else ''}" if n else ""
+    if summary.get("achieved"):
+        return f"achieved in {summary['cycles']} cycles{crash}"
+    return f"NOT achieved: {summary.get('reason', '?')} (cycle {summary['cycles']}){crash}"
+
+
+def plot_history(history: list[dict], *, title: str = "", world: str | None = None, timeline: Timeline | None = None):
+    """A matplotlib Figure of the run (spatial if entities have x and y), with the
+    panels over time when a timeline is given."""
+    from matplotlib.figure import Figure
+
     spatial = world == "rover2d" or (
         world is None and history and any("x" in a and "y" in a for a in history[0].values())
     )
-    return _spatial(history, title) if spatial else _series(history, title)
+    entities = [] if spatial else _entity_series(history)
+    over_time = _time_rows(timeline) if timeline is not None and timeline.cycles else []
+    if spatial and not over_time:
+        fig = Figure(figsize=(6.0, 6.0))
+        _draw_world(fig.add_subplot(), history, title, [])
+        return fig
+    if spatial:
+        fig = Figure(figsize=(13.0, 6.6))
+        grid = fig.add_gridspec(len(over_time), 2, width_ratios=(1.0, 1.15), height_ratios=[h for h, _ in over_time])
+        _draw_world(fig.add_subplot(grid[:, 0]), history, "", timeline.collisions)
+        axes = [fig.add_subplot(grid[k, 1]) for k in range(len(over_time))]
+    else:
+        rows = [(1.6, None)] * max(1, len(entities)) + over_time
+        fig = Figure(figsize=(8.0, sum(h for h, _ in rows) + 0.8))
+        grid = fig.add_gridspec(len(rows), 1, height_ratios=[h for h, _ in rows])
+        axes = [fig.add_subplot(grid[k, 0]) for k in range(len(rows))]
+        _draw_series(axes[: max(1, len(entities))], history, entities)
+        if over_time:
+            for ax in axes[: max(1, len(entities))]:
+                ax.set_xlim(timeline.cycles[0], max(timeline.cycles[-1], timeline.cycles[0] + 1))
+                ax.tick_params(labelbottom=False)
+        axes = axes[max(1, len(entities)) :]
+    for ax, (_h, draw) in zip(axes, over_time, strict=True):
+        draw(ax)
+        ax.set_xlim(timeline.cycles[0], max(timeline.cycles[-1], timeline.cycles[0] + 1))  # one time axis
+    for ax in axes[:-1]:
+        ax.tick_params(labelbottom=False)
+    if over_time:
+        axes[-1].set_xlabel("cycle")
+    if title:
+        fig.suptitle(textwrap.fill(title, 130 if spatial else 90), fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+# ---------------------------------------------------------------- over time
+
+
+def _time_rows(t: Timeline) -> list[tuple[float, object]]:
+    """(relative height, draw function) for each panel over time."""
+    colours = _colours(list(t.ran) + [a for a in t.affordances if a not in t.ran])
+    xs = t.cycles
+    rows = []
+
+    def veracities(ax) -> None:
+        for k, (goal, values) in enumerate(t.goals.items()):
+            style = ("-", (0, (6, 2)), (0, (1, 1.5)))[k % 3]  # goals in black, told apart by the line
+            ax.plot(xs, values, linewidth=1.6, color="black", linestyle=style, label=f"goal {goal}")
+        for name, values in t.affordances.items():
+            ys = [math.nan if v is None else v for v in values]
+            ax.plot(xs, ys, linewidth=1.0, linestyle="--", color=colours[name], label=f"affordance {name}")
+        if t.threshold is not None:
+            ax.axhline(
+                t.threshold, color=THRESHOLD_COLOUR, linestyle=":", linewidth=1.0, label=f"threshold {t.threshold:g}"
+            )
+        ax.set_ylim(-0.03, 1.03)
+        ax.set_ylabel("veracity", fontsize=8)
+        ax.grid(True, color="#e6e6e6", linewidth=0.6)
+        ax.legend(loc="lower right", fontsize=6, ncol=1, framealpha=0.8)
+
+    if t.goals or t.affordances:
+        rows.append((2.2, veracities))
+    for name, values in t.controls.items():
+
+        def control(ax, name=name, values=values) -> None:
+            ax.plot(xs, values, linewidth=1.1, color=ROBOT_COLOUR)
+            ax.axhline(0.0, color="#999999", linewidth=0.6)
+            ax.set_ylabel(name, fontsize=8)
+            ax.grid(True, color="#e6e6e6", linewidth=0.6)
+
+        rows.append((1.0, control))
+
+    def strip(ax) -> None:
+        names = list(t.ran)
+        for k, name in enumerate(names):
+            y = len(names) - 1 - k
+            ax.broken_barh(_spans(t.ran[name]), (y - 0.35, 0.7), color=colours[name])
+            ax.text(xs[0], y + 0.38, name, fontsize=6.5, va="bottom", ha="left")
+        ax.set_ylim(-0.6, max(1, len(names)) + 0.2)
+        ax.set_yticks([])
+        ax.set_ylabel("ran", fontsize=8)
+
+    rows.append((0.35 + 0.45 * max(1, len(t.ran)), strip))
+    return rows
+
+
+def _spans(cycles: list[int]) -> list[tuple[int, int]]:
+    """Consecutive cycles as (start, length) runs."""
+    out: list[list[int]] = []
+    for c in cycles:
+        if out and c == out[-1][0] + out[-1][1]:
+            out[-1][1] += 1
+        else:
+            out.append([c, 1])
+    return [(a, n) for a, n in out]
+
+
+def _colours(names: list[str]) -> dict[str, str]:
+    from matplotlib import colormaps
+
+    palette = colormaps["tab10"].colors
+    return {name: palette[k % len(palette)] for k, name in enumerate(names)}
 
 
 # ---------------------------------------------------------------- rover2d
 
 
-def _spatial(history: list[dict], title: str):
-    from matplotlib.figure import Figure
+def _draw_world(ax, history: list[dict], title: str, collisions: list):
     from matplotlib.patches import Circle
 
-    fig = Figure(figsize=(6.0, 6.0))
-    ax = fig.add_subplot()
     ax.set_xlim(0.0, WORLD_SIZE)
     ax.set_ylim(0.0, WORLD_SIZE)
     ax.set_aspect("equal")
@@ -121,7 +269,7 @@ def _spatial(history: list[dict], title: str):
     if title:
         ax.set_title(title, fontsize=10)
     if not history:
-        return fig
+        return
     first, last = history[0], history[-1]
     robots = [i for i, a in first.items() if "heading" in a and "x" in a]
     for ident, attrs in last.items():
@@ -167,7 +315,12 @@ def _spatial(history: list[dict], title: str):
             color=ROBOT_COLOUR,
             zorder=4,
         )
-    return fig
+    for cycle, pair in collisions:
+        if 0 <= cycle < len(history):
+            for ident in pair:
+                at = history[cycle].get(str(ident), {})
+                if str(ident) in robots and "x" in at:
+                    ax.plot(at["x"], at["y"], marker="x", color=COLLISION_COLOUR, markersize=9, mew=2, zorder=5)
 
 
 def _spaced(points: list[tuple[float, float, float]], spacing: float) -> list[tuple[float, float]]:
@@ -187,9 +340,8 @@ def _spaced(points: list[tuple[float, float, float]], spacing: float) -> list[tu
 # ---------------------------------------------------------------- process worlds
 
 
-def _series(history: list[dict], title: str):
-    from matplotlib.figure import Figure
-
+def _entity_series(history: list[dict]) -> list[tuple[str, list[str]]]:
+    """Every entity with numeric attributes, and those attributes."""
     entities: dict[str, list[str]] = {}
     for h in history:
         for ident, attrs in h.items():
@@ -197,14 +349,10 @@ def _series(history: list[dict], title: str):
             for attr, v in attrs.items():
                 if _numeric(v) and attr not in names:
                     names.append(attr)
-    shown = [(i, names) for i, names in entities.items() if names and _varies(history, i, names)]
-    if not shown:  # nothing changes: still show every entity with numbers
-        shown = [(i, names) for i, names in entities.items() if names]
-    rows = max(1, len(shown))
-    fig = Figure(figsize=(7.0, 2.2 * rows + 0.6))
-    if title:
-        fig.suptitle(title, fontsize=10)
-    axes = [fig.add_subplot(rows, 1, k + 1) for k in range(rows)]
+    return [(i, names) for i, names in entities.items() if names]
+
+
+def _draw_series(axes, history: list[dict], shown: list[tuple[str, list[str]]]) -> None:
     for ax, (ident, names) in zip(axes, shown, strict=False):
         for attr in names:
             xs = [k for k, h in enumerate(history) if _numeric(h.get(ident, {}).get(attr))]
@@ -212,29 +360,33 @@ def _series(history: list[dict], title: str):
             ax.plot(xs, ys, label=attr, linewidth=1.2)
         ax.set_ylabel(str(ident))
         ax.grid(True, color="#e6e6e6", linewidth=0.6)
-        ax.legend(loc="best", fontsize=8)
-    axes[-1].set_xlabel("cycle")
-    fig.tight_layout()
-    return fig
+        ax.legend(loc="best", fontsize=7)
+    for ax in axes[len(shown) :]:
+        ax.set_axis_off()
 
 
 def _numeric(v: object) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def _varies(history: list[dict], ident: str, names: list[str]) -> bool:
-    for attr in names:
-        values = {h.get(ident, {}).get(attr) for h in history}
-        if len(values) > 1:
-            return True
-    return False
-
-
-def _title(session, cycles: int) -> str:
+def _title(session, timeline: Timeline | None, cycles: int) -> str:
     scenario = getattr(session, "scenario", None)
     name = getattr(scenario, "name", "")
-    text = f"scenario {name}" if name else ""
-    return f"{text}, {cycles} cycles" if text and cycles > 0 else text
+    text = f"scenario {name}" if name else "a run"
+    outcome = timeline.outcome if timeline is not None else None
+    result = getattr(getattr(session, "agent", None), "result", None)
+    if outcome is None and result is not None:
+        outcome = outcome_text(
+            {
+                "achieved": result.achieved,
+                "cycles": result.cycles,
+                "reason": result.reason,
+                "collisions": result.collisions,
+            }
+        )
+    if outcome:
+        return f"{text} — {outcome}"
+    return f"{text}, {cycles} cycles" if cycles > 0 else text
 
 
 def _str_keys(truth: dict) -> dict:

@@ -299,3 +299,27 @@ def test_collisions_are_in_the_story(pug_cli, write):
     )
     ran = pug_cli("run", scenario, "--no-learn")
     assert "collision R1 touches O1" in ran.stdout
+
+
+# ---------------------------------------------------------------- --plot
+
+
+def test_plot_titles_the_outcome_and_shows_veracities_controls_and_who_ran(pug_cli, tmp_path):
+    plot = tmp_path / "p.svg"
+    ran = pug_cli("run", CANCEL, "--no-learn", "-q", "--plot", plot)
+    assert ran.code == 1
+    svg = plot.read_text(encoding="utf-8")  # matplotlib keeps each text as a comment
+    assert "NOT achieved: stuck: controls cancel" in svg
+    for text in ("goal (robot-at ^id (R1 O1))", "threshold 0.99", "R1 ^move-rate", "ran"):
+        assert text in svg, text
+    assert "(advance-to R1 O1)" in svg and "(back-to R1 O2)" in svg  # a strip each
+
+
+def test_plot_of_a_process_world_shows_every_entity(pug_cli, tmp_path):
+    plot = tmp_path / "c.svg"
+    ran = pug_cli("run", SCENARIOS / "cart.pug", "-q", "--plot", plot)
+    assert ran.code == 0
+    svg = plot.read_text(encoding="utf-8")
+    assert "achieved in" in svg and "NOT" not in svg
+    assert "M1" in svg  # the marker never moves, yet it is drawn
+    assert "C1 ^force" in svg and "affordance (force-plus-to-cart-at C1 M1)" in svg
