@@ -261,12 +261,28 @@ def test_summary_shows_the_threshold_and_leaves_out_what_the_world_lacks(pug_cli
     assert "< 0.99 ✗" in ran.stdout and "collisions" in ran.stdout
 
 
-def test_long_learned_names_are_never_folded(demo_plans, pug_cli):
-    names = [r["name"] for r in read_records(demo_plans) if r["type"] == "learned"]
-    assert max(map(len, names)) > 60
-    ran = pug_cli("run", "--max-cycles", 12)  # the demo learns all four skills by cycle 11
-    for name in names:
-        assert any(name in line for line in ran.stdout.splitlines()), name
+def test_long_names_are_never_folded(pug_cli, write):
+    """Learned names run long; in a table they stay on one line when stdout is not a terminal."""
+    name = "drive-straight-ahead-toward-the-target-until-it-is-reached-at-last-and-then-some"
+    scenario = write(
+        "long.pug",
+        f"""
+        (include "{SCENARIOS.parent / "kb" / "rover.pug"}")
+        (skill ({name} ?r ?o)
+          :elements ((robot ^id ?r) (object ^id ?o))
+          :control ((robot ^id ?r ^move-rate +))
+          :target (robot-at ^id (?r ?o)))
+        (scenario long
+          :world rover2d
+          :entities ((robot ^id R1 ^x 2.0 ^y 5.0 ^heading 0.0 ^radius 0.15 ^fuel 50.0)
+                     (object ^id O1 ^type target ^x 5.0 ^y 5.0 ^radius 0.4))
+          :goals ((robot-at ^id (R1 O1)))
+          :max-cycles 3)
+        """,
+    )
+    ran = pug_cli("run", scenario, "--no-learn")
+    row = next(line for line in ran.stdout.splitlines() if "intentions used" in line)
+    assert name in row
 
 
 def test_watch_levels(pug_cli):
