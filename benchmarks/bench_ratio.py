@@ -2,7 +2,8 @@
 (issue 11; run on demand: python benchmarks/bench_ratio.py [--rounds N]).
 
 Three measurements, taken in one process and interleaved (round after round, the
-best of each kept, so a busy neighbour on the shared CPU hurts all three alike):
+best of each kept; CPU time of this process, so a busy neighbour on the shared CPU
+hurts less, and all three alike):
 
 1. **hand loop**: turn-and-approach's math written out below as plain Python — the
    egocentric percepts, the veracities of robot-at and of the three affordance
@@ -90,9 +91,9 @@ def hand_loop(max_cycles: int = 1000) -> int:
 def pug_cycle() -> tuple[float, int]:
     """Seconds of Agent.run() and its cycles: turn-and-approach, hand skills."""
     session = make_session(bundled("scenarios/turn-and-approach.pug"), [bundled("kb/rover-skills.pug")], learn=False)
-    start = time.perf_counter()
+    start = time.process_time()
     result = session.agent.run()
-    return time.perf_counter() - start, result.cycles
+    return time.process_time() - start, result.cycles
 
 
 def pug_simulation() -> tuple[float, float, int]:
@@ -109,22 +110,22 @@ def pug_simulation() -> tuple[float, float, int]:
     def timed(fn):
         def inner(*args, **kwargs):
             depth[0] += 1
-            start = time.perf_counter()
+            start = time.process_time()
             try:
                 return fn(*args, **kwargs)
             finally:
                 depth[0] -= 1
                 if depth[0] == 0:  # one entry point may call another: count once
-                    spent[0] += time.perf_counter() - start
+                    spent[0] += time.process_time() - start
 
         return inner
 
     for name, fn in originals.items():
         setattr(Simulator, name, timed(fn))
     try:
-        start = time.perf_counter()
+        start = time.process_time()
         session.agent.run()
-        whole = time.perf_counter() - start
+        whole = time.process_time() - start
     finally:
         for name, fn in originals.items():
             setattr(Simulator, name, fn)
@@ -145,10 +146,10 @@ def main(argv=None) -> int:
     states = 0
     for _ in range(args.rounds):
         gc.collect()
-        start = time.perf_counter()
+        start = time.process_time()
         for _ in range(20):
             hand_loop()
-        hand_best = min(hand_best, (time.perf_counter() - start) / (20 * hand_cycles))
+        hand_best = min(hand_best, (time.process_time() - start) / (20 * hand_cycles))
         gc.collect()
         seconds, cycles = pug_cycle()
         cycle_best = min(cycle_best, seconds / cycles)

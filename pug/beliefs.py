@@ -14,8 +14,8 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 
 from pug.errors import PugError
-from pug.expr import _FAULTS, Compiled, FunctionLibrary, compile_expr
-from pug.joins import compile_concept, compile_motive
+from pug.expr import Compiled, FunctionLibrary, compile_expr
+from pug.joins import GeneratedCodeError, Layer
 from pug.memory import KnowledgeBase
 from pug.syntax import ast
 
@@ -52,6 +52,7 @@ class BeliefState:
 
     percepts: Percepts
     beliefs: dict[str, dict[object, Belief]] = field(default_factory=dict)
+    layer: Layer | None = None  # the specialised code that inferred it (its entities' layout)
 
     def get(self, predicate: str, ident: object) -> Belief | None:
         table = self.beliefs.get(predicate)
@@ -183,12 +184,15 @@ def match_conditions(
         return
     first, rest = conds[0], conds[1:]
     if not first.is_concept:  # a condition on percepts (as motives in Table 1 (d) use)
-        for attrs in state.percepts.get(first.pattern.type, ()):
+        rows = state.percepts.get(first.pattern.type, ())
+        if first.negated:  # (not P): no percept matches
+            if not any(first.pattern.match(attrs, env) is not None for attrs in rows):
+                yield from match_conditions(rest, state, env, veracity)
+            return
+        for attrs in rows:
             new = first.pattern.match(attrs, env)
-            if (new is not None) != first.negated:
-                yield from match_conditions(rest, state, new if new is not None else env, veracity)
-        if first.negated and not state.percepts.get(first.pattern.type):
-            yield from match_conditions(rest, state, env, veracity)
+            if new is not None:
+                yield from match_conditions(rest, state, new, veracity)
         return
     table = state.beliefs.get(first.pattern.type, {})
     ident = first.pattern.instantiate_id(env)
@@ -234,16 +238,6 @@ class CConcept:
         self.head = CPattern(concept.head)
         self.head_slots = tuple((s.attr, s.value) for s in concept.head.slots)
         self.depends = {c.pattern.type for c in self.conditions if c.is_concept}
-        self.fast = compile_concept(concept, library, concept_names, Belief)
-
-    def infer(self, state: BeliefState) -> None:
-        table = state.beliefs.setdefault(self.name, {})
-        try:
-            self.fast(state.percepts, state.beliefs, table)
-            return
-        except _FAULTS:
-            table.clear()  # rerun the reference path: it reports where and with what
-        self.infer_generic(state, table)
 
     def infer_generic(self, state: BeliefState, table: dict) -> None:
         for env in match_elements(self.elements, state.percepts, {}):
@@ -285,20 +279,11 @@ class CMotive:
         self.conditions = tuple(CCondition(c, concept_names) for c in motive.conditions)
         self.binds = tuple((b.var, compile_expr(b.expr, library)) for b in motive.binds)
         self.function = compile_expr(motive.function, library)
-        self.fast = compile_motive(motive, library, concept_names)
 
     def apply(self, state: BeliefState) -> None:
         """Add this motive's utilities to the beliefs it applies to."""
-        table = state.beliefs.get(self.head.type)
-        if not table:
-            return
-        try:
-            gains = [(b, self.fast(state.percepts, state.beliefs, b)) for b in table.values() if b.veracity > 0.0]
-        except _FAULTS:
-            gains = list(self.utilities(state))
-        for belief, utility in gains:
-            if utility is not None:
-                belief.utility += utility
+        for belief, utility in list(self.utilities(state)):
+            belief.utility += utility
 
     def utilities(self, state: BeliefState) -> Iterator[tuple[Belief, float]]:
         """(belief, utility) for each belief this motive applies to; utility is the
@@ -340,8 +325,16 @@ def concept_order(kb: KnowledgeBase) -> list[ast.Concept]:
     return order
 
 
+LAYERS_KEPT = 16  # specialised layouts kept per knowledge base (a world may alternate)
+
+
 class Inference:
-    """The compiled belief layer of a knowledge base."""
+    """The compiled belief layer of a knowledge base.
+
+    `infer` runs code specialised to the percepts' layout (`pug.joins.Layer`: the kb's
+    concepts, motives and processes unrolled over the known entities), built the first
+    time a layout is seen and kept; `infer_reference` is the generic matcher, the
+    reference that the specialised code must agree with (tests/test_specialise.py)."""
 
     def __init__(self, kb: KnowledgeBase) -> None:
         self.kb = kb
@@ -351,13 +344,100 @@ class Inference:
         self.concepts = [CConcept(c, self.library, names) for c in concept_order(kb)]
         self.by_name = {c.name: c for c in self.concepts}
         self.motives = [CMotive(m, self.library, names) for m in kb.motives]
+        # attributes the agent's own controls and processes change: read at run time;
+        # every other attribute is part of the layout (checked, and folded into the code)
+        self.dynamic = frozenset(kb.control_attrs()) | {
+            slot.attr for p in kb.processes.values() for c in p.changes for slot in c.slots if slot.attr != "id"
+        }
+        self._layers: dict[tuple, Layer] = {}
+        self._last: Layer | None = None
+        self.layers_built = 0
 
+    # ------------------------------------------------------------ specialised
     def infer(self, percepts: Percepts, only: set[str] | None = None) -> BeliefState:
         """Beliefs from percepts; with `only`, just those concepts (and what they need)."""
+        if only is not None:
+            return self.infer_reference(percepts, only)
+        layer = self._last
+        beliefs = self._run(layer, percepts) if layer is not None else None
+        if beliefs is None:
+            layer = self.layer_for(percepts)
+            beliefs = self._run(layer, percepts)
+            if beliefs is None:
+                raise GeneratedCodeError("specialised code rejects the layout it was built for")
+        return BeliefState(percepts, beliefs, layer)
+
+    @property
+    def last_layer(self) -> Layer | None:
+        return self._last
+
+    def _run(self, layer: Layer, percepts: Percepts):
+        try:
+            return layer.infer(percepts)
+        except Exception as exc:
+            # a user's fault (division by zero, a symbol where a number goes): the
+            # reference path raises it with the expression's position and bindings
+            self.infer_reference(percepts)
+            raise GeneratedCodeError(f"specialised inference failed where the reference did not: {exc!r}") from exc
+
+    def layer_for(self, percepts: Percepts) -> Layer:
+        """The specialised code for this layout of percepts, built when first needed."""
+        key = self._layout_key(percepts)
+        layer = self._layers.get(key)
+        if layer is None:
+            if self._last is not None:
+                self._promote(self._last.percepts, percepts)
+                key = self._layout_key(percepts)
+            processes = list(self.kb.processes.values())
+            layer = Layer(
+                [c.concept for c in self.concepts],
+                list(self.kb.motives),
+                processes,
+                self.library,
+                percepts,
+                self.dynamic,
+                Belief,
+            )
+            layer.owner = self
+            self.layers_built += 1
+            if len(self._layers) >= LAYERS_KEPT:
+                self._layers.pop(next(iter(self._layers)))
+            self._layers[key] = layer
+        self._last = layer
+        return layer
+
+    def _layout_key(self, percepts: Percepts) -> tuple:
+        dyn = self.dynamic
+        return (
+            dyn,
+            tuple(
+                (t, tuple(tuple((a, None if a in dyn else v) for a, v in row.items()) for row in rows))
+                for t, rows in percepts.items()
+            ),
+        )
+
+    def _promote(self, before: Percepts, now: Percepts) -> None:
+        """Attributes that changed between two layouts of the same entities are
+        dynamic from now on (a world may change what the kb's processes do not)."""
+        changed = set()
+        for t, rows in now.items():
+            old = before.get(t, ())
+            if len(old) != len(rows):
+                return
+            for a_row, b_row in zip(old, rows, strict=True):
+                if a_row.get("id") != b_row.get("id"):
+                    return
+                changed |= {a for a, v in b_row.items() if a not in self.dynamic and a_row.get(a, v) != v}
+        if changed:
+            self.dynamic = self.dynamic | changed
+
+    # ------------------------------------------------------------ reference
+    def infer_reference(self, percepts: Percepts, only: set[str] | None = None) -> BeliefState:
+        """The generic matcher: each concept in order, then each motive."""
         state = BeliefState(percepts)
         for concept in self.concepts:
             if only is None or concept.name in only:
-                concept.infer(state)
+                concept.infer_generic(state, state.beliefs.setdefault(concept.name, {}))
         for motive in self.motives:
             motive.apply(state)
         return state

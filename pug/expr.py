@@ -83,6 +83,18 @@ FUNCTIONS: dict[str, tuple[int, int | None, Callable]] = {
     "floor": (1, 1, math.floor),
 }
 
+_D2R = math.pi / 180.0
+_R2D = 180.0 / math.pi
+# degree functions the code generator inlines: name -> (radian function, takes degrees)
+_DEGREES = {
+    "sind": (math.sin, True),
+    "cosd": (math.cos, True),
+    "tand": (math.tan, True),
+    "asind": (math.asin, False),
+    "acosd": (math.acos, False),
+    "atand": (math.atan, False),
+}
+
 ARITHMETIC = {"+": (0, None), "-": (1, None), "*": (0, None), "/": (1, None)}
 COMPARISON = {"<": "<", "<=": "<=", ">": ">", ">=": ">=", "=": "==", "/=": "!="}
 LOGIC = {"and": (0, None), "or": (0, None), "not": (1, 1)}
@@ -190,6 +202,34 @@ def free_vars(expr: ast.Expr) -> set[str]:
     return out
 
 
+_FLOAT_FUNCTIONS = {"sqrt", "exp", "log", "expt", "radians", "degrees", "wrap180", "sign", *_DEGREES}
+_FLOAT_FUNCTIONS |= {"sin", "cos", "tan", "asin", "acos", "atan", "atan2", "atan2d"}
+
+
+def float_typed(e: ast.Expr) -> bool:
+    """True when the expression, if it evaluates at all, gives a float (so generated code
+    need not convert it): float literals, true division, float functions, and
+    arithmetic, abs, min, max and choices whose operands are all such."""
+    match e:
+        case ast.Num(value=v):
+            return isinstance(v, float)
+        case ast.Cond(clauses=cs):
+            return all(float_typed(c.value) for c in cs)
+        case ast.Call(op="if", args=(_, a, b)):
+            return float_typed(a) and float_typed(b)
+        case ast.Call(op="/", args=args):
+            return len(args) >= 1
+        case ast.Call(op=op, args=args) if op in _FLOAT_FUNCTIONS:
+            return True
+        case ast.Call(op="+" | "-" | "*", args=args) if len(args) >= 2:
+            return any(float_typed(a) for a in args)  # float op number is a float
+        case ast.Call(op="-" | "abs", args=(a,)):
+            return float_typed(a)
+        case ast.Call(op="min" | "max" | "clamp", args=args):
+            return all(float_typed(a) for a in args)
+    return False
+
+
 # ---------------------------------------------------------------- code generation
 
 
@@ -252,6 +292,12 @@ class _Gen:
             return f"(not {args[0]})"
         if op == "if":
             return f"(({args[1]}) if ({args[0]}) else ({args[2]}))"
+        if op in _DEGREES and len(args) == 1:
+            # inlined: math.radians(a) is a * (pi / 180) exactly, math.degrees(r) r * (180 / pi)
+            fn, into = _DEGREES[op]
+            if into:
+                return f"{self.const(fn)}(({args[0]}) * {_D2R!r})"
+            return f"({self.const(fn)}({args[0]}) * {_R2D!r})"
         if op in FUNCTIONS:
             return f"{self.const(FUNCTIONS[op][2])}({', '.join(args)})"
         if self.library is not None and op in self.library.compiled:

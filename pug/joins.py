@@ -10,7 +10,9 @@ the caller reruns the generic path, which reports the exact expression and bindi
 
 from __future__ import annotations
 
-from pug.expr import FunctionLibrary, _build, _Gen
+import math
+
+from pug.expr import FunctionLibrary, _build, _Gen, float_typed
 from pug.syntax import ast
 
 _MISS = object()
@@ -52,6 +54,7 @@ class JoinCompiler:
         self.gen = _Gen(library)
         self.depth = 1
         self.counter = 0
+        self.first_only = False  # processes: stop at the first condition match (a `hit` flag)
 
     # ------------------------------------------------------------ emit helpers
     def emit(self, line: str) -> None:
@@ -63,6 +66,17 @@ class JoinCompiler:
     def expr(self, e: ast.Expr) -> str:
         self.gen.params = dict(self.scope.names)
         return self.gen.gen(e)
+
+    def table_code(self, predicate: str) -> str:
+        """Python for a concept's belief table (id -> Belief), or None when it has none."""
+        return f"B.get({self.const(predicate)})"
+
+    def loop(self, header: str) -> None:
+        """Open a loop; with first_only, every loop stops once the innermost matched."""
+        self.emit(header)
+        self.depth += 1
+        if self.first_only:
+            self.emit("if hit: break")
 
     def fresh(self, base: str) -> str:
         self.counter += 1
@@ -100,8 +114,7 @@ class JoinCompiler:
 
     def element(self, pattern: ast.Pattern) -> None:
         e = self.fresh("e")
-        self.emit(f"for {e} in P.get({self.const(pattern.type)}, ()):")
-        self.depth += 1
+        self.loop(f"for {e} in P.get({self.const(pattern.type)}, ()):")
         self.tests(pattern, e, self.scope)
 
     def id_code(self, value: ast.Value | None, scope: _Scope) -> str | None:
@@ -146,7 +159,7 @@ class JoinCompiler:
                 self.element(pattern)
             self.emit(f"{out} = {ver}")
             return out
-        table = f"B.get({self.const(pattern.type)})"
+        table = self.table_code(pattern.type)
         ident = self.id_code(pattern.get("id"), self.scope)
         source = f"_one({table}, {ident})" if ident is not None else f"_all({table})"
         b = self.fresh("b")
@@ -162,8 +175,7 @@ class JoinCompiler:
             self.depth -= 1
             self.emit(f"{out} = {nv} if {nv} < {ver} else {ver}")
             return out
-        self.emit(f"for {b} in {source}:")
-        self.depth += 1
+        self.loop(f"for {b} in {source}:")
         self.tests(pattern, f"{b}.slots", self.scope)
         self.emit(f"{out} = {b}.veracity if {b}.veracity < {ver} else {ver}")
         return out
@@ -190,6 +202,47 @@ class JoinCompiler:
         self.binds(form.binds)
         return ver
 
+    def head(self, concept: ast.Concept, ver: str, table: str) -> None:
+        """The belief a concept match yields: its veracity (own expression and the
+        conditions' conjunction), its head slots, kept when it beats an earlier one."""
+        if concept.veracity is not None:
+            code = self.expr(concept.veracity)
+            self.emit(f"own = {code if float_typed(concept.veracity) else f'_num({code})'}")
+            self.emit("own = 0.0 if own < 0.0 else (1.0 if own > 1.0 else own)")
+            self.emit("v = own" if not concept.conditions else f"v = own if own < {ver} else {ver}")
+        else:
+            self.emit(f"v = {ver}")
+        slots = []
+        for slot in concept.head.slots:
+            if isinstance(slot.value, ast.Tuple):
+                code = self.id_code(slot.value, self.scope)
+            elif isinstance(slot.value, ast.Var):
+                code = self.scope.names.get(slot.value.name, "None")
+            else:
+                code = self.const(_constant(slot.value))
+            slots.append(f"{self.const(slot.attr)}: {code or 'None'}")
+        self.emit("slots = {" + ", ".join(slots) + "}")
+        self.emit(f"ident = slots[{self.const('id')}]" if concept.head.get("id") else "ident = None")
+        self.emit(f"old = {table}.get(ident)")
+        name = self.const(concept.name)
+        self.emit(f"if old is None or v > old.veracity: {table}[ident] = _Belief({name}, ident, slots, v)")
+
+    def changes(self, process: ast.Process) -> None:
+        """A process match's increments, added into `out` keyed (id, attribute)."""
+        for change in process.changes:
+            ident = self.id_code(change.get("id"), self.scope) or "None"
+            for slot in change.slots:
+                if slot.attr == "id":
+                    continue
+                k = self.key_code(change.get("id"), ident, slot.attr)
+                self.emit(f"out[{k}] = out.get({k}, 0.0) + {self.expr(slot.value)}")
+
+    def key_code(self, _value, ident: str, attr: str) -> str:
+        """A local holding the (id, attribute) key of one increment."""
+        k = self.fresh("k")
+        self.emit(f"{k} = ({ident}, {self.const(attr)})")
+        return k
+
     def build(self, name: str, params: str, consts: dict) -> object:
         source = f"def {name}({params}):\n" + "\n".join(self.lines) + "\n"
         return _build(source, {**self.gen.consts, **consts}, name)
@@ -211,53 +264,302 @@ def _num(v):
 _RUNTIME = {"_MISS": _MISS, "_one": _one, "_all": _all, "_num": _num, "tuple": tuple, "len": len}
 
 
-def compile_concept(concept: ast.Concept, library: FunctionLibrary, concept_names: set[str], belief_cls):
-    """fn(P, B, table) adding this concept's beliefs to table (id -> Belief)."""
-    jc = JoinCompiler(library, concept_names)
-    ver = jc.match(concept)
-    if concept.veracity is not None:
-        jc.emit(f"own = _num({jc.expr(concept.veracity)})")
-        jc.emit("own = 0.0 if own < 0.0 else (1.0 if own > 1.0 else own)")
-        jc.emit(f"v = own if own < {ver} else {ver}")
-    else:
-        jc.emit(f"v = {ver}")
-    slots = []
-    for slot in concept.head.slots:
-        if isinstance(slot.value, ast.Tuple):
-            code = jc.id_code(slot.value, jc.scope)
-        elif isinstance(slot.value, ast.Var):
-            code = jc.scope.names.get(slot.value.name, "None")
-        else:
-            code = jc.const(_constant(slot.value))
-        slots.append(f"{jc.const(slot.attr)}: {code or 'None'}")
-    jc.emit("slots = {" + ", ".join(slots) + "}")
-    jc.emit(f"ident = slots.get({jc.const('id')})")
-    jc.emit("old = table.get(ident)")
-    jc.emit(f"if old is None or v > old.veracity: table[ident] = _Belief({jc.const(concept.name)}, ident, slots, v)")
-    return jc.build("_infer", "P, B, table", {**_RUNTIME, "_Belief": belief_cls})
-
-
 def compile_motive(motive: ast.Motive, library: FunctionLibrary, concept_names: set[str]):
     """fn(P, B, hb) -> this motive's utility for head belief hb (None if it does not apply)."""
     jc = JoinCompiler(library, concept_names)
     ver = jc.match(motive, (motive.head, "hb.slots"))
-    jc.emit(f"return _num({jc.expr(motive.function)}) * hb.veracity * {ver}")
+    code = jc.expr(motive.function)
+    jc.emit(f"return {code if float_typed(motive.function) else f'_num({code})'} * hb.veracity * {ver}")
     jc.depth = 1
     jc.emit("return None")
     return jc.build("_utility", "P, B, hb", _RUNTIME)
 
 
-def compile_process(process: ast.Process, library: FunctionLibrary, concept_names: set[str]):
-    """fn(P, B, out) adding this process's increments to out[(id, attr)] (processes
-    with :conditions use the generic path, which counts each element match once)."""
-    jc = JoinCompiler(library, concept_names)
-    jc.match(process)
-    for change in process.changes:
-        ident = jc.id_code(change.get("id"), jc.scope) or "None"
-        for slot in change.slots:
-            if slot.attr == "id":
+# ---------------------------------------------------------------- specialised to a layout
+
+
+class GeneratedCodeError(RuntimeError):
+    """Generated code failed where the reference matcher did not: a bug in pug."""
+
+
+class _Unsupported(Exception):
+    """A pattern the layout compiler does not unroll (it is compiled with loops)."""
+
+
+def _literal(value: object) -> str | None:
+    """Python source for a plain number, so it is folded into the code."""
+    if (value.__class__ is float and math.isfinite(value)) or value.__class__ is int:
+        return f"({value!r})" if value < 0 else repr(value)
+    return None
+
+
+class LayerCompiler(JoinCompiler):
+    """Every concept, motive and process of a knowledge base, unrolled over one layout
+    of percepts: each element pattern is matched *now* against the known entities on
+    its static attributes (ids, types, radii: those no control or process changes), so
+    the code holds one straight-line block per entity combination that can match,
+    reading the dynamic attributes (distance, angle, controls) from locals filled by a
+    prologue. The prologue checks that the percepts still have this layout and makes
+    the function return None when they do not (the caller then builds another)."""
+
+    def __init__(self, library: FunctionLibrary, concept_names: set[str], percepts, dynamic: frozenset) -> None:
+        super().__init__(library, concept_names)
+        self.percepts = percepts
+        self.dynamic = dynamic
+        self.static: dict[str, object] = {}  # variables bound to a value known now
+        self.combo: tuple | None = None  # rows chosen for the element patterns being emitted
+        self.mentioned: dict[str, set[str]] = {}  # type -> attributes element patterns name
+        self.reads: dict[tuple, str] = {}  # (type, row, attr) -> local holding it
+        self.tables: dict[str, str] = {}
+
+    # ------------------------------------------------------------ values known now
+    def lit(self, value: object) -> str:
+        return _literal(value) or self.const(value)
+
+    def table_code(self, predicate: str) -> str:
+        return self.tables.get(predicate, "None")
+
+    def read(self, etype: str, row: int, attr: str) -> str:
+        key = (etype, row, attr)
+        if key not in self.reads:
+            self.reads[key] = f"x{len(self.reads)}"
+        return self.reads[key]
+
+    def known_value(self, value: ast.Value | None, scope: _Scope) -> tuple[bool, object]:
+        """(True, the value) when a pattern value is known now, else (False, None)."""
+        if value is None:
+            return False, None
+        if isinstance(value, ast.Tuple):
+            parts = [self.known_value(i, scope) for i in value.items]
+            return all(k for k, _ in parts), tuple(v for _, v in parts)
+        if isinstance(value, ast.Var):
+            known = value.name in self.static and value.name in scope.names
+            return known, self.static.get(value.name) if known else None
+        return True, _constant(value)
+
+    def id_code(self, value, scope):
+        known, ident = self.known_value(value, scope)
+        if known and isinstance(value, ast.Tuple):
+            return self.const(ident)
+        return super().id_code(value, scope)
+
+    def key_code(self, value, ident: str, attr: str) -> str:
+        known, v = self.known_value(value, self.scope)
+        return self.const((v, attr)) if known else super().key_code(value, ident, attr)
+
+    def condition(self, cond: ast.Condition, ver: str) -> str:
+        """A condition on a belief whose ^id is known now, and that tests nothing
+        else, is one look-up (the table is keyed by ^id); others as JoinCompiler."""
+        negated = isinstance(cond, ast.Not)
+        pattern = cond.pattern if negated else cond
+        known, _ = self.known_value(pattern.get("id"), self.scope)
+        if pattern.type not in self.concept_names or not known or len(pattern.slots) != 1:
+            return super().condition(cond, ver)
+        b, out = self.fresh("b"), self.fresh("c")
+        self.emit(f"{b} = {self.table_code(pattern.type)}")
+        self.emit(f"{b} = {b}.get({self.id_code(pattern.get('id'), self.scope)}) if {b} is not None else None")
+        if negated:
+            n = self.fresh("n")
+            self.emit(f"{n} = 1.0 - {b}.veracity if {b} is not None else 1.0")
+            self.emit(f"{out} = {n} if {n} < {ver} else {ver}")
+        else:
+            self.emit(f"if {b} is None: continue")
+            self.emit(f"{out} = {b}.veracity if {b}.veracity < {ver} else {ver}")
+        return out
+
+    def binds(self, binds: tuple[ast.Bind, ...]) -> None:
+        for b in binds:  # a fresh local: names may be literals or prologue reads
+            code = self.expr(b.expr)
+            name = self.fresh("w")
+            self.scope.names[b.var] = name
+            self.static.pop(b.var, None)
+            self.emit(f"{name} = {code}")
+
+    # ------------------------------------------------------------ element patterns
+    def slot(self, slot: ast.Slot, etype: str, j: int, names: dict, static: dict, emit: bool) -> bool:
+        """Match one slot against row j of etype: False when it cannot match (known
+        now); emits the tests that only the run can decide."""
+        row = self.percepts[etype][j]
+        attr, v = slot.attr, slot.value
+        self.mentioned.setdefault(etype, set()).add(attr)
+        if attr not in row:
+            return False
+        if attr in self.dynamic:
+            if isinstance(v, ast.Tuple):
+                raise _Unsupported
+            code = self.read(etype, j, attr) if emit else "?"
+            if isinstance(v, ast.Var):
+                if v.name not in names:
+                    names[v.name] = code
+                    static.pop(v.name, None)
+                elif emit:
+                    self.emit(f"if {code} != {names[v.name]}: continue")
+            elif emit:
+                self.emit(f"if {code} != {self.const(_constant(v))}: continue")
+            return True
+        value = row[attr]
+        if isinstance(v, ast.Var):
+            return self.known(v.name, value, names, static, emit)
+        if isinstance(v, ast.Tuple):
+            values = value if isinstance(value, tuple) else (value,)
+            if len(values) != len(v.items):
+                return False
+            for item, val in zip(v.items, values, strict=True):
+                if isinstance(item, ast.Var):
+                    if not self.known(item.name, val, names, static, emit):
+                        return False
+                elif val != _constant(item):
+                    return False
+            return True
+        return not (value != _constant(v))
+
+    def known(self, var: str, value: object, names: dict, static: dict, emit: bool) -> bool:
+        """A variable meets a value known now: bind it, compare it, or emit the test."""
+        if var not in names:
+            names[var] = self.lit(value) if emit else "?"
+            static[var] = value
+            return True
+        if var in static:
+            return not (static[var] != value)
+        if emit:
+            self.emit(f"if {names[var]} != {self.lit(value)}: continue")
+        return True
+
+    def combos(self, patterns: tuple[ast.Pattern, ...]) -> list[tuple[int, ...]]:
+        """Row choices (one per element pattern) that the static attributes allow."""
+        out: list[tuple[int, ...]] = []
+        for p in patterns:  # the prologue checks all of them, matched or not
+            self.mentioned.setdefault(p.type, set()).update(s.attr for s in p.slots)
+
+        def walk(k: int, names: dict, static: dict, chosen: tuple) -> None:
+            if k == len(patterns):
+                out.append(chosen)
+                return
+            p = patterns[k]
+            for j in range(len(self.percepts.get(p.type, ()))):
+                n2, s2 = dict(names), dict(static)
+                if all(self.slot(s, p.type, j, n2, s2, False) for s in p.slots):
+                    walk(k + 1, n2, s2, (*chosen, j))
+
+        walk(0, {}, {}, ())
+        return out
+
+    def element(self, pattern: ast.Pattern) -> None:
+        if self.combo is None:  # a structure compiled with loops
+            super().element(pattern)
+            return
+        j = self.combo[self.elements_done]
+        self.elements_done += 1
+        for s in pattern.slots:
+            if not self.slot(s, pattern.type, j, self.scope.names, self.static, True):
+                raise AssertionError("a combination chosen now fails its static tests")
+
+    def structure(self, form, body) -> None:
+        """Emit `form` once per matching combination of entities (or, for patterns
+        the compiler does not unroll, once with loops); body(ver) emits the rest."""
+        try:
+            combos = self.combos(form.elements)
+        except _Unsupported:
+            combos = None
+        for combo in combos if combos is not None else (None,):
+            self.scope = _Scope()
+            self.static = {}
+            self.combo = combo
+            self.elements_done = 0
+            self.depth = 1
+            if self.first_only:
+                self.emit("hit = False")
+            body(self.match(form))
+            self.combo = None
+        self.depth = 1
+
+    # ------------------------------------------------------------ the functions
+    def prologue(self) -> list[str]:
+        """Check the layout (row counts, presence of every named attribute, the static
+        values) and read the dynamic attributes into locals."""
+        lines = []
+        for t_index, (etype, attrs) in enumerate(self.mentioned.items()):
+            rows = self.percepts.get(etype, ())
+            rows_name = f"R{t_index}"
+            lines.append(f"{rows_name} = P.get({self.const(etype)}, ())")
+            lines.append(f"if len({rows_name}) != {len(rows)}: return None")
+            for j, row in enumerate(rows):
+                r = f"r{t_index}_{j}"
+                lines.append(f"{r} = {rows_name}[{j}]")
+                checks = []
+                for attr in sorted(attrs):
+                    a = self.const(attr)
+                    if attr not in row:
+                        checks.append(f"{a} in {r}")
+                    elif attr in self.dynamic:
+                        local = self.reads.get((etype, j, attr))
+                        if local is None:
+                            checks.append(f"{a} not in {r}")
+                        else:
+                            lines.append(f"{local} = {r}.get({a}, _MISS)")
+                            checks.append(f"{local} is _MISS")
+                    else:
+                        checks.append(f"{r}.get({a}, _MISS) != {self.lit(row[attr])}")
+                if checks:
+                    lines.append(f"if {' or '.join(checks)}: return None")
+        return ["    " + line for line in lines]
+
+    def function(self, name: str, params: str, opening: list[str], closing: list[str], consts: dict):
+        body = self.lines
+        source = "\n".join(
+            [f"def {name}({params}):", *self.prologue(), *("    " + x for x in opening), *body]
+            + ["    " + x for x in closing]
+        )
+        return _build(source + "\n", {**self.gen.consts, **_RUNTIME, **consts}, name), source
+
+
+class Layer:
+    """The belief and process layers of one knowledge base specialised to one layout:
+    `infer(P)` -> predicate -> id -> Belief (utilities set), `predict(P, B)` ->
+    (id, attr) -> summed increment; each returns None when P has another layout."""
+
+    __slots__ = ("infer", "predict", "infer_source", "predict_source", "percepts", "dynamic", "owner")
+
+    def __init__(self, concepts, motives, processes, library, percepts, dynamic: frozenset, belief_cls) -> None:
+        names = {c.name for c in concepts}
+        self.percepts = percepts
+        self.dynamic = dynamic
+        self.owner: object = None  # the Inference that built it
+        # beliefs: every concept in dependency order, then the motives' utilities
+        jc = LayerCompiler(library, names, percepts, dynamic)
+        jc.tables = {c.name: f"T{k}" for k, c in enumerate(concepts)}
+        opening = [f"{t} = {{}}" for t in jc.tables.values()]
+        for concept in concepts:
+            table = jc.tables[concept.name]
+            jc.structure(concept, lambda ver, c=concept, t=table: jc.head(c, ver, t))
+        utilities = {}
+        closing = ["B = {" + ", ".join(f"{jc.const(n)}: {t}" for n, t in jc.tables.items()) + "}"]
+        for k, motive in enumerate(motives):
+            fn = f"_m{k}"
+            utilities[fn] = compile_motive(motive, library, names)
+            table = jc.tables.get(motive.head.type)
+            if table is None:
                 continue
-            k = jc.fresh("k")
-            jc.emit(f"{k} = ({ident}, {jc.const(slot.attr)})")
-            jc.emit(f"out[{k}] = out.get({k}, 0.0) + {jc.expr(slot.value)}")
-    return jc.build("_increments", "P, B, out", _RUNTIME)
+            closing += [
+                f"G{k} = [(hb, {fn}(P, B, hb)) for hb in {table}.values() if hb.veracity > 0.0]",
+                f"for hb, u in G{k}:",
+                "    if u is not None: hb.utility += u",
+            ]
+        closing.append("return B")
+        self.infer, self.infer_source = jc.function(
+            "_infer", "P", opening, closing, {"_Belief": belief_cls, **utilities}
+        )
+        # processes: increments from every match (the first condition match of each)
+        pc = LayerCompiler(library, names, percepts, dynamic)
+        pc.tables = {c.name: f"B.get({pc.const(c.name)})" for c in concepts}
+        for process in processes:
+            pc.first_only = bool(process.conditions)
+            pc.structure(process, lambda _ver, p=process: _process_body(pc, p))
+        self.predict, self.predict_source = pc.function("_predict", "P, B", ["out = {}"], ["return out"], {})
+
+
+def _process_body(pc: LayerCompiler, process: ast.Process) -> None:
+    pc.changes(process)
+    if pc.first_only:
+        pc.emit("hit = True")
+        pc.emit("break")

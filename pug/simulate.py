@@ -40,13 +40,16 @@ class Simulator:
         self.horizon = horizon
         self.control_attrs = processor.kb.control_attrs()
         self.states_simulated = 0
+        # the tables motives can value, in the order beliefs are kept (concept order)
+        heads = {m.head.type for m in processor.kb.motives}
+        self.valued = [c.name for c in self.inference.concepts if c.name in heads]
 
     def step(self, state: BeliefState, intentions: Sequence[Intention]) -> BeliefState:
         """The predicted next belief state under these intentions."""
         active = [i for i in intentions if self.processor.skills[i.skill].affordance(i, state) > 0.0]
         controls = self.processor.controls(active, state)
         percepts = with_controls(state.percepts, controls, self.control_attrs)
-        increments = self.processor.predict(BeliefState(percepts, state.beliefs))
+        increments = self.processor.predict(BeliefState(percepts, state.beliefs, state.layer))
         self.states_simulated += 1
         return self.inference.infer(apply_increments(percepts, increments))
 
@@ -65,14 +68,18 @@ class Simulator:
         for t in range(horizon or self.horizon):
             current = self.step(current, intentions)
             states.append(current)
-            for b in current.all():
-                if b.utility:
-                    utility += b.utility
-                    if b.utility < 0.0:
-                        negatives.append((t, b))
+            beliefs = current.beliefs
+            now = 0.0
+            for name in self.valued:
+                for b in beliefs.get(name, {}).values():
+                    if b.utility:
+                        utility += b.utility
+                        now += b.utility
+                        if b.utility < 0.0:
+                            negatives.append((t, b))
             if goals and all(g.veracity(current) >= threshold for g in goals):
                 # achieved: the rest of the horizon would hold the same value
                 remaining = (horizon or self.horizon) - t - 1
-                utility += remaining * sum(b.utility for b in current.all())
+                utility += remaining * now
                 break
         return Trajectory(states, utility, negatives)

@@ -13,7 +13,7 @@ to one attribute add up, and x' = x + sum of increments.
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from pug.beliefs import (
     BeliefState,
@@ -21,14 +21,15 @@ from pug.beliefs import (
     CPattern,
     Inference,
     Percepts,
+    _ground,
     bind_all,
     instantiate,
     match_conditions,
     match_elements,
 )
 from pug.errors import PugError
-from pug.expr import _FAULTS, Compiled, compile_expr
-from pug.joins import compile_process
+from pug.expr import Compiled, compile_expr
+from pug.joins import GeneratedCodeError
 from pug.memory import KnowledgeBase
 from pug.syntax import ast
 
@@ -42,6 +43,13 @@ class Goal:
     predicate: str
     id: object
     negated: bool = False
+    _hash: int = field(init=False, repr=False, compare=False, default=0)
+
+    def __post_init__(self) -> None:  # planners key dicts by goals: hash once
+        object.__setattr__(self, "_hash", hash((self.predicate, self.id, self.negated)))
+
+    def __hash__(self) -> int:
+        return self._hash
 
     def text(self) -> str:
         from pug.beliefs import belief_text
@@ -66,6 +74,13 @@ class Intention:
     args: tuple
     env: tuple  # bindings as sorted (name, value) pairs, so intentions hash and compare
     target: Goal
+    _hash: int = field(init=False, repr=False, compare=False, default=0)
+
+    def __post_init__(self) -> None:  # planners and caches key dicts by intentions: hash once
+        object.__setattr__(self, "_hash", hash((self.skill, self.args, self.env, self.target)))
+
+    def __hash__(self) -> int:
+        return self._hash
 
     def text(self) -> str:
         return "(" + " ".join([self.skill, *map(str, self.args)]) + ")"
@@ -121,6 +136,8 @@ class CSkill:
         pattern = skill.target.pattern if isinstance(skill.target, ast.Not) else skill.target
         # matches a goal's ^id against the target's, binding the head's variables
         self.target_id = CPattern(ast.Pattern(pattern.type, tuple(s for s in pattern.slots if s.attr == "id")))
+        self._lookups: dict[Intention, tuple | None] = {}
+        self._controls: dict[Intention, tuple | None] = {}
 
     def instances(self, state: BeliefState, goal: Goal | None = None) -> list[Intention]:
         """Intentions of this skill, restricted to those whose target is `goal`."""
@@ -140,8 +157,42 @@ class CSkill:
             out.append(Intention(self.name, args, tuple(sorted(env.items(), key=lambda kv: kv[0])), target))
         return out
 
+    def lookups(self, intention: Intention) -> tuple | None:
+        """When every condition is a concept tested on its ^id alone, fully bound by the
+        intention: ((predicate, id, negated), ...), so the affordance is a few table
+        look-ups; else None (the matcher decides). Worked out once per intention."""
+        plan = self._lookups.get(intention, False)
+        if plan is False:
+            plan = []
+            env = intention.bindings()
+            for c in self.conditions:
+                ident = c.pattern.instantiate_id(env)
+                if not c.is_concept or len(c.pattern.tests) != 1 or c.pattern.tests[0][0] != "id" or not _ground(ident):
+                    plan = None
+                    break
+                plan.append((c.pattern.type, ident, c.negated))
+            plan = tuple(plan) if plan is not None else None
+            self._lookups[intention] = plan
+        return plan
+
     def affordance(self, intention: Intention, state: BeliefState) -> float:
         """Veracity of the skill's conditions (its affordance) for this intention."""
+        plan = self.lookups(intention)
+        if plan is not None:  # the conjunction rule, read off the tables
+            beliefs = state.beliefs
+            v = 1.0
+            for predicate, ident, negated in plan:
+                table = beliefs.get(predicate)
+                b = table.get(ident) if table else None
+                if negated:
+                    w = 1.0 - b.veracity if b is not None else 1.0
+                elif b is None:
+                    return 0.0
+                else:
+                    w = b.veracity
+                if w < v:
+                    v = w
+            return v if v > 0.0 else 0.0
         best = 0.0
         for _env, v in match_conditions(self.conditions, state, intention.bindings()):
             best = max(best, v)
@@ -149,7 +200,26 @@ class CSkill:
                 break
         return best
 
+    def fixed_controls(self, intention: Intention) -> tuple | None:
+        """When every control is a qualitative sign on an entity the intention names and
+        nothing is bound by :binds or :conditions: ((id, attr, S x M), ...); else None."""
+        plan = self._controls.get(intention, False)
+        if plan is False:
+            plan = None
+            if not self.needs_condition_bindings and not self.binds and all(c.expr is None for c in self.controls):
+                env = intention.bindings()
+                plan = tuple((instantiate(c.entity, env), c.attr, c.sign * c.max) for c in self.controls)
+            self._controls[intention] = plan
+        return plan
+
     def control_values(self, intention: Intention, state: BeliefState) -> Iterable[tuple[object, str, float]]:
+        plan = self.fixed_controls(intention)
+        if plan is not None:
+            miss = 1.0 - intention.target.veracity(state)
+            return [(ident, attr, k * miss) for ident, attr, k in plan]
+        return list(self._control_values(intention, state))
+
+    def _control_values(self, intention: Intention, state: BeliefState) -> Iterable[tuple[object, str, float]]:
         env = intention.bindings()
         if self.needs_condition_bindings:
             # variables bound only by :conditions (the best-matching derivation)
@@ -204,19 +274,9 @@ class CProcess:
             for slot in p.slots
             if slot.attr != "id"
         )
-        self.fast = None if process.conditions else compile_process(process, inference.library, names)
 
     def increments(self, state: BeliefState, out: dict) -> None:
-        if self.fast is not None:
-            mine: dict = {}
-            try:
-                self.fast(state.percepts, state.beliefs, mine)
-            except _FAULTS:
-                mine = None
-            if mine is not None:
-                for key, delta in mine.items():
-                    out[key] = out.get(key, 0.0) + delta
-                return
+        """The reference path: each element match, with its first condition match."""
         for env in match_elements(self.elements, state.percepts, {}):
             for env2, _v in match_conditions(self.conditions, state, env):
                 env3 = bind_all(self.binds, env2)
@@ -252,7 +312,26 @@ class StateProcessor:
         return out
 
     def predict(self, state: BeliefState) -> dict[tuple[object, str], float]:
-        """Summed increments of all processes in this state."""
+        """Summed increments of all processes in this state, by the code specialised to
+        its layout (`pug.joins.Layer`)."""
+        inference = self.inference
+        layer = state.layer if state.layer is not None and state.layer.owner is inference else inference.last_layer
+        out = self._predict(layer, state) if layer is not None else None
+        if out is None:  # another layout: build (or find) its code
+            out = self._predict(inference.layer_for(state.percepts), state)
+            if out is None:
+                raise GeneratedCodeError("specialised code rejects the layout it was built for")
+        return out
+
+    def _predict(self, layer, state: BeliefState):
+        try:
+            return layer.predict(state.percepts, state.beliefs)
+        except Exception as exc:
+            self.predict_reference(state)  # a user's fault: raised where it is
+            raise GeneratedCodeError(f"specialised processes failed where the reference did not: {exc!r}") from exc
+
+    def predict_reference(self, state: BeliefState) -> dict[tuple[object, str], float]:
+        """The generic matcher's increments: the reference for the specialised code."""
         out: dict[tuple[object, str], float] = {}
         for p in self.processes:
             p.increments(state, out)
@@ -260,20 +339,24 @@ class StateProcessor:
 
 
 def with_controls(percepts: Percepts, controls: Controls, control_attrs: Iterable[str]) -> Percepts:
-    """Percepts with every control attribute set: commanded values, others zero."""
-    attrs = set(control_attrs)
+    """Percepts with every control attribute set: commanded values, others zero. Rows
+    with nothing to set are shared, not copied (percept rows are never changed in place)."""
+    attrs = control_attrs if isinstance(control_attrs, (set, frozenset)) else set(control_attrs)
+    by_id: dict[object, list[tuple[str, float]]] = {}
+    for (ident, attr), v in controls.items():
+        by_id.setdefault(ident, []).append((attr, v))
     out: Percepts = {}
     for etype, entities in percepts.items():
         rows = []
         for e in entities:
-            if any(a in e for a in attrs) or any(k[0] == e.get("id") for k in controls):
+            commanded = by_id.get(e.get("id"))
+            if commanded is not None or not attrs.isdisjoint(e):
                 e = dict(e)
                 for a in attrs:
                     if a in e:
                         e[a] = 0.0
-                for (ident, attr), v in controls.items():
-                    if ident == e.get("id"):
-                        e[attr] = v
+                for attr, v in commanded or ():
+                    e[attr] = v
             rows.append(e)
         out[etype] = rows
     return out

@@ -5,7 +5,7 @@ from __future__ import annotations
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pug.beliefs import BeliefState, Inference
+from pug.beliefs import Inference
 from pug.session import bundled
 from pug.syntax.loader import load, parse_text
 
@@ -46,15 +46,9 @@ def percepts(objs):
 @settings(max_examples=200, deadline=None)
 @given(objs=objects)
 def test_generated_joins_agree_with_the_reference_matcher(objs):
-    fast = BeliefState(percepts(objs))
-    slow = BeliefState(percepts(objs))
-    for concept in INFERENCE.concepts:
-        concept.fast(fast.percepts, fast.beliefs, fast.beliefs.setdefault(concept.name, {}))
-        concept.infer_generic(slow, slow.beliefs.setdefault(concept.name, {}))
-    for motive in INFERENCE.motives:
-        motive.apply(fast)
-        for belief, utility in motive.utilities(slow):
-            belief.utility += utility
+    fast = INFERENCE.infer(percepts(objs))
+    slow = INFERENCE.infer_reference(percepts(objs))
+    assert fast.layer is not None and slow.layer is None
     as_dict = lambda s: {b.key: (b.veracity, b.utility, b.slots) for b in s.all()}  # noqa: E731
     assert as_dict(fast) == as_dict(slow)
 

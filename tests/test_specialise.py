@@ -1,0 +1,146 @@
+"""The code specialised to a layout of entities (pug.joins.Layer) agrees with the generic
+matcher, the reference, for concepts, motives and processes; it is rebuilt when the
+layout changes; and a failure inside it is never silently absorbed."""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pug.beliefs import Inference
+from pug.errors import PugError
+from pug.joins import GeneratedCodeError
+from pug.session import bundled
+from pug.state import StateProcessor
+from pug.syntax.loader import load, parse_text
+
+# the rover kb with the hand skills, plus structures the bundled files do not use:
+# negation, a condition binding a new variable, a negated percept condition, a motive
+# over concepts, a process with :conditions (first match per element match only)
+EXTRA = """
+(concept (clear-way ^id (?r ?o)) :elements ((robot ^id ?r) (object ^id ?o ^type target))
+  :conditions ((robot-at ^id (?r ?o)) (not (in-collision-cone ^id (?r ?o)))))
+(concept (safe ^id (?r ?o)) :elements ((robot ^id ?r) (object ^id ?o))
+  :conditions ((not (in-collision-cone ^id (?r ?o)))))
+(concept (any-danger ^id ?r) :elements ((robot ^id ?r))
+  :conditions ((robot-colliding ^id (?r ?o))))
+(concept (alone ^id ?r) :elements ((robot ^id ?r))
+  :conditions ((not (object ^type obstacle))))
+(concept (near ^id (?r ?o) ^gap ?g)
+  :elements ((robot ^id ?r ^radius ?rr) (object ^id ?o ^distance ?d ^radius ?or))
+  :binds ((?g (- ?d (+ ?rr ?or))))
+  :veracity (- 1.0 (/ ?g 5.0)))
+(motive (near ^id (?r ?o) ^gap ?g)
+  :conditions ((clear-way ^id (?r ?o)))
+  :function (* 2.0 ?g)
+  :type achievement)
+(process (drift ?r ?o)
+  :elements ((robot ^id ?r ^move-rate ?m) (object ^id ?o ^distance ?d))
+  :conditions ((near ^id (?r ?o)))
+  :changes ((object ^id ?o ^distance (* 0.5 ?m))))
+"""
+KB = load([bundled("kb/rover-skills.pug")])
+for form in parse_text(EXTRA).forms:
+    KB.add(form)
+
+obj = st.fixed_dictionaries(
+    {
+        "type": st.sampled_from(["target", "obstacle", "wall"]),
+        "distance": st.floats(0.0, 12.0),
+        "angle": st.floats(-200.0, 200.0),
+        "radius": st.sampled_from([0.2, 0.3, 0.4]),
+    },
+    optional={"hidden": st.just(1.0)},
+)
+robot = st.fixed_dictionaries(
+    {"move-rate": st.floats(-0.1, 0.1), "turn-rate": st.floats(-5.0, 5.0), "radius": st.just(0.15)},
+)
+scene = st.tuples(st.lists(robot, min_size=1, max_size=2), st.lists(obj, min_size=0, max_size=5))
+
+
+def percepts(robots, objects):
+    out = {"robot": [{"id": f"R{i}", "fuel": 10.0, **r} for i, r in enumerate(robots)]}
+    rows = []
+    for i, o in enumerate(objects):
+        row = {"id": f"O{i}", **o}
+        if row.pop("hidden", None):
+            del row["angle"]  # an entity missing an attribute its patterns name
+        rows.append(row)
+    if rows:
+        out["object"] = rows
+    return out
+
+
+def beliefs(state):
+    """Everything a belief state says, in its order."""
+    return [(b.key, b.veracity, b.utility, b.slots) for b in state.all()], list(state.beliefs)
+
+
+@settings(max_examples=150, deadline=None)
+@given(first=scene, then=scene)
+def test_specialised_code_agrees_with_the_reference_on_concepts_motives_and_processes(first, then):
+    inference = Inference(KB)
+    processor = StateProcessor(KB, inference)
+    for robots, objects in (first, then, first):  # a layout, another, the first again
+        p = percepts(robots, objects)
+        fast, slow = inference.infer(p), inference.infer_reference(p)
+        assert fast.layer is not None
+        assert beliefs(fast) == beliefs(slow)
+        assert processor.predict(fast) == processor.predict_reference(slow)
+
+
+@settings(max_examples=50, deadline=None)
+@given(s=scene, distances=st.lists(st.floats(0.0, 12.0), min_size=5, max_size=5))
+def test_code_for_a_layout_serves_every_state_of_it(s, distances):
+    robots, objects = s
+    inference = Inference(KB)
+    for d in distances:  # the dynamic attributes change, the layout does not
+        p = percepts(robots, [{**o, "distance": d} for o in objects])
+        assert beliefs(inference.infer(p)) == beliefs(inference.infer_reference(p))
+    assert inference.layers_built == 1
+
+
+def test_a_changed_static_attribute_rebuilds_and_then_reads_it_at_run_time():
+    inference = Inference(KB)
+    for r in (0.2, 0.3, 0.25, 0.35):
+        p = percepts(
+            [{"move-rate": 0.0, "turn-rate": 0.0, "radius": 0.15}],
+            [{"type": "obstacle", "distance": 1.0, "angle": 3.0, "radius": r}],
+        )
+        assert beliefs(inference.infer(p)) == beliefs(inference.infer_reference(p))
+    assert "radius" in inference.dynamic  # it changed: no longer folded into the code
+    assert inference.layers_built == 2
+
+
+def test_a_bug_in_generated_code_fails_loudly():
+    inference = Inference(KB)
+    p = percepts(
+        [{"move-rate": 0.0, "turn-rate": 0.0, "radius": 0.15}],
+        [{"type": "target", "distance": 3.0, "angle": 0.0, "radius": 0.4}],
+    )
+    inference.infer(p)
+
+    def broken(_p):
+        raise KeyError("a generator bug")
+
+    inference.last_layer.infer = broken
+    with pytest.raises(GeneratedCodeError, match="reference did not"):
+        inference.infer(p)
+
+
+def test_a_users_fault_in_specialised_code_is_reported_where_it_is():
+    kb = load([bundled("kb/rover.pug")])
+    kb.add(
+        parse_text(
+            "(concept (odd ^id ?o) :elements ((object ^id ?o ^distance ?d)) :veracity (/ 1.0 (- ?d 3.0)))"
+        ).forms[0]
+    )
+    inference = Inference(kb)
+    p = percepts(
+        [{"move-rate": 0.0, "turn-rate": 0.0, "radius": 0.15}],
+        [{"type": "target", "distance": 3.0, "angle": 0.0, "radius": 0.4}],
+    )
+    with pytest.raises(PugError, match="division by zero") as info:
+        inference.infer(p)
+    assert not isinstance(info.value, GeneratedCodeError)
