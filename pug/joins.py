@@ -156,7 +156,7 @@ class JoinCompiler:
                 self.depth -= 1
                 self.emit(f"if {found}: continue")
             else:
-                self.element(pattern)
+                JoinCompiler.element(self, pattern)  # a percept condition: always a loop
             self.emit(f"{out} = {ver}")
             return out
         table = self.table_code(pattern.type)
