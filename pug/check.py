@@ -26,12 +26,14 @@ could not be read) is not reported again where it is used.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 
+from pug import scope
 from pug.errors import PugError, Span, did_you_mean
 from pug.expr import PRIMITIVES
 from pug.memory import KnowledgeBase
 from pug.syntax import ast
+from pug.syntax.forms import TABLES, form_of
 from pug.syntax.loader import Loader
 
 RANDOM_OPS = {"uniform": (2, 2), "integer": (2, 2), "choice": (1, None)}  # families only
@@ -97,50 +99,6 @@ def _ordered(errors: list[PugError], files: list[str]) -> list[PugError]:
 
 
 # ---------------------------------------------------------------- helpers over the AST
-
-
-def _pattern_vars(pattern: ast.Pattern) -> Iterator[ast.Var]:
-    """The variables a pattern binds when matched (slot values and tuple items)."""
-    for slot in pattern.slots:
-        v = slot.value
-        if isinstance(v, ast.Var):
-            yield v
-        elif isinstance(v, ast.Tuple):
-            for item in v.items:
-                if isinstance(item, ast.Var):
-                    yield item
-
-
-def _positive(conditions: Iterable[ast.Condition]) -> Iterator[ast.Pattern]:
-    for c in conditions:
-        if isinstance(c, ast.Pattern):
-            yield c
-
-
-def _condition_pattern(c: ast.Condition) -> ast.Pattern:
-    return c.pattern if isinstance(c, ast.Not) else c
-
-
-def _exprs(expr: ast.Expr) -> Iterator[ast.Expr]:
-    """Every sub-expression, outermost first."""
-    stack = [expr]
-    while stack:
-        e = stack.pop()
-        yield e
-        if isinstance(e, ast.Call):
-            stack.extend(reversed(e.args))
-        elif isinstance(e, ast.Cond):
-            for clause in reversed(e.clauses):
-                stack.append(clause.value)
-                stack.append(clause.test)
-
-
-def _values(value: ast.Value) -> Iterator[ast.Expr]:
-    if isinstance(value, ast.Tuple):
-        for item in value.items:
-            yield from _exprs(item)
-    else:
-        yield from _exprs(value)
 
 
 def _plural(n: int, word: str) -> str:
@@ -235,16 +193,10 @@ class Checker:
     ) -> None:
         self.kb = kb
         if modules is None:
-            forms: list[ast.Form] = [
-                *kb.functions.values(),
-                *kb.controls.values(),
-                *kb.concepts.values(),
-                *kb.skills.values(),
-                *kb.processes.values(),
-                *kb.motives,
-                *kb.scenarios.values(),
-                *kb.families.values(),
-            ]
+            forms: list[ast.Form] = []
+            for name in TABLES:
+                table = getattr(kb, name)
+                forms.extend(table.values() if isinstance(table, dict) else table)
         else:
             forms = [f for m in modules for f in m.forms]
         self.forms = forms
@@ -290,21 +242,10 @@ class Checker:
     def run(self) -> list[PugError]:
         for form in self.forms:
             self._unbound_seen: set[str] = set()  # each unbound variable once per form
-            match form:
-                case ast.Function():
-                    self.check_function(form)
-                case ast.Concept():
-                    self.check_concept(form)
-                case ast.Skill():
-                    self.check_skill(form)
-                case ast.Process():
-                    self.check_process(form)
-                case ast.Motive():
-                    self.check_motive(form)
-                case ast.Scenario():
-                    self.check_scenario(form)
-                case ast.Family():
-                    self.check_family(form)
+            spec = form_of(form)
+            check = getattr(self, f"check_{spec.keyword}", None) if spec is not None else None
+            if check is not None:  # includes and controls have nothing to check here
+                check(form)
         self.check_recursive_functions()
         self.check_concept_cycles()
         return self.errors
@@ -313,7 +254,7 @@ class Checker:
     def expr(self, expr: ast.Expr, bound: set[str], where: str, *, mismatch: bool = False) -> None:
         """Check one expression: variables bound, operators known with the right arity,
         architecture values ($MISMATCH) only where they exist."""
-        for e in _exprs(expr):
+        for e in scope.subexpressions(expr):
             if isinstance(e, ast.Var):
                 if e.name not in bound:
                     self.unbound(e, bound, where)
@@ -384,7 +325,7 @@ class Checker:
     def match_symbols(self, pattern: ast.Pattern) -> None:
         """Constants in a pattern that is matched: only `$` names need a look."""
         for slot in pattern.slots:
-            for e in _values(slot.value):
+            for e in scope.value_exprs(slot.value):
                 if isinstance(e, ast.Sym):
                     self.symbol(e, False)
 
@@ -398,15 +339,15 @@ class Checker:
                     f"put concept instances in :conditions",
                 )
             self.match_symbols(p)
-            bound.update(v.name for v in _pattern_vars(p))
+            bound.update(scope.pattern_vars(p))
 
     def conditions(self, conditions: tuple[ast.Condition, ...], bound: set[str]) -> None:
         for c in conditions:
-            p = _condition_pattern(c)
+            p = scope.condition_pattern(c)
             self.predicate(p, ":conditions", allow_entities=True)
             self.match_symbols(p)
-        for p in _positive(conditions):
-            bound.update(v.name for v in _pattern_vars(p))
+        for p in scope.positive(conditions):
+            bound.update(scope.pattern_vars(p))
 
     def predicate(self, p: ast.Pattern, where: str, *, allow_entities: bool) -> None:
         name = p.type
@@ -451,7 +392,7 @@ class Checker:
         if f.name in RESERVED:
             self.error(f.span, f"function '{f.name}' has the name of a primitive; choose another name")
         params = set(f.params)
-        for e in _exprs(f.body):
+        for e in scope.subexpressions(f.body):
             if isinstance(e, ast.Var) and e.name not in params:
                 if e.name in self._unbound_seen:
                     continue
@@ -486,10 +427,9 @@ class Checker:
         self.conditions(s.conditions, bound)
         target = None
         if s.target is not None:
-            target = _condition_pattern(s.target)
-            ident = target.get("id")
-            if ident is not None:  # matched against the goal the skill is retrieved for
-                bound.update(v.name for v in _values(ident) if isinstance(v, ast.Var))
+            target = scope.condition_pattern(s.target)
+            # matched against the goal the skill is retrieved for
+            bound.update(scope.id_vars(target.get("id")))
         self.head_args(s.head, bound, "skill")
         self.binds(s.binds, bound)
         for p in s.control:
@@ -548,7 +488,7 @@ class Checker:
                 head.span, f"undefined predicate '{head.type}' in the motive's head: no concept defines it{hint}"
             )
         self.match_symbols(head)
-        bound.update(v.name for v in _pattern_vars(head))  # matched against beliefs
+        bound.update(scope.pattern_vars(head))  # matched against beliefs
         self.elements(m.elements, bound)
         self.conditions(m.conditions, bound)
         self.binds(m.binds, bound)
@@ -576,7 +516,7 @@ class Checker:
             else:
                 ids[key] = entity.span
         for goal in s.goals:
-            p = _condition_pattern(goal)
+            p = scope.condition_pattern(goal)
             self.predicate(p, "a scenario goal", allow_entities=False)
             ident = p.get("id")
             if ident is None:
@@ -584,7 +524,7 @@ class Checker:
                     p.span, "a scenario goal needs ^id naming the entities it is about, e.g. (robot-at ^id (R1 O1))"
                 )
             for slot in p.slots:
-                for e in _values(slot.value):
+                for e in scope.value_exprs(slot.value):
                     if isinstance(e, ast.Var):
                         self.error(
                             e.span, f"a scenario goal must be a concept instance with constant ids, not ?{e.name}"
@@ -620,13 +560,15 @@ class Checker:
         finally:
             self._random_ok = False
         for goal in f.goals:
-            self.predicate(_condition_pattern(goal), "a family goal", allow_entities=False)
+            self.predicate(scope.condition_pattern(goal), "a family goal", allow_entities=False)
 
     # ------------------------------------------------------------ whole knowledge base
     def check_recursive_functions(self) -> None:
         graph: dict[str, list[str]] = {}
         for f in self.functions.values():
-            graph[f.name] = [e.op for e in _exprs(f.body) if isinstance(e, ast.Call) and e.op in self.functions]
+            graph[f.name] = [
+                e.op for e in scope.subexpressions(f.body) if isinstance(e, ast.Call) and e.op in self.functions
+            ]
         for component in _sccs(graph):
             name = component[0]
             if len(component) == 1 and name not in graph[name]:
@@ -635,7 +577,7 @@ class Checker:
             first = min(component, key=lambda n: _order(self.functions[n].span))
             path = _cycle_path(graph, first, members)
             body = self.functions[first].body
-            call = next((e for e in _exprs(body) if isinstance(e, ast.Call) and e.op == path[1]), None)
+            call = next((e for e in scope.subexpressions(body) if isinstance(e, ast.Call) and e.op == path[1]), None)
             self.error(
                 (call.op_span or call.span) if call is not None else self.functions[first].span,
                 f"recursive function: {' -> '.join(path)} (functions may not call themselves, directly or not)",
@@ -645,7 +587,9 @@ class Checker:
         graph: dict[str, list[str]] = {}
         for c in self.concepts.values():
             graph[c.name] = [
-                _condition_pattern(x).type for x in c.conditions if _condition_pattern(x).type in self.concepts
+                scope.condition_pattern(x).type
+                for x in c.conditions
+                if scope.condition_pattern(x).type in self.concepts
             ]
         for component in _sccs(graph):
             name = component[0]
@@ -654,7 +598,9 @@ class Checker:
             members = set(component)
             first = min(component, key=lambda n: _order(self.concepts[n].span))
             path = _cycle_path(graph, first, members)
-            cond = next((x for x in self.concepts[first].conditions if _condition_pattern(x).type == path[1]), None)
+            cond = next(
+                (x for x in self.concepts[first].conditions if scope.condition_pattern(x).type == path[1]), None
+            )
             self.error(
                 cond.span if cond is not None else self.concepts[first].span,
                 f"cyclic concept definition: {' -> '.join(path)} (a concept may not depend on itself through :conditions)",

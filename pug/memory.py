@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 from pug.errors import PugError
 from pug.syntax import ast
+from pug.syntax.forms import TABLES, form_of
 
 
 @dataclass
@@ -30,42 +31,25 @@ class KnowledgeBase:
     _motive_heads: dict = field(default_factory=dict, repr=False)  # head -> motive, for duplicates
 
     def add(self, form: ast.Form) -> None:
-        """Add one form; raises PugError on a duplicate definition."""
-        table, key, what = self._slot(form)
-        if table is None:
+        """Add one form to its table (pug/syntax/forms.py); raises PugError on a duplicate
+        definition."""
+        spec = form_of(form)
+        if spec is None or spec.table is None:
             return
-        if isinstance(table, list):
-            previous = self._motive_heads.get(form.head)
+        table = getattr(self, spec.table)
+        key = spec.key(form)
+        if isinstance(table, list):  # motives: one per head
+            previous = self._motive_heads.get(key)
             if previous is not None:
-                raise self._duplicate(form, previous, what, form.name)
-            self._motive_heads[form.head] = form
+                raise self._duplicate(form, previous, spec.keyword, form.name)
+            self._motive_heads[key] = form
             table.append(form)
         else:
             if key in table:
                 name = key if isinstance(key, str) else f"{key[0]} ^{key[1]}"
-                raise self._duplicate(form, table[key], what, name)
+                raise self._duplicate(form, table[key], spec.keyword, name)
             table[key] = form
         self.version += 1
-
-    def _slot(self, form: ast.Form):
-        match form:
-            case ast.Function():
-                return self.functions, form.name, "function"
-            case ast.Control():
-                return self.controls, (form.entity, form.attr), "control"
-            case ast.Concept():
-                return self.concepts, form.name, "concept"
-            case ast.Skill():
-                return self.skills, form.name, "skill"
-            case ast.Process():
-                return self.processes, form.name, "process"
-            case ast.Motive():
-                return self.motives, None, "motive"
-            case ast.Scenario():
-                return self.scenarios, form.name, "scenario"
-            case ast.Family():
-                return self.families, form.name, "family"
-        return None, None, None
 
     def _duplicate(self, form, previous, what: str, name: str) -> PugError:
         where = str(previous.span) if previous.span else "unknown location"
@@ -77,15 +61,9 @@ class KnowledgeBase:
 
     def fork(self) -> KnowledgeBase:
         """An independent copy to learn into (the forms themselves are immutable)."""
+        tables = {name: type(getattr(self, name))(getattr(self, name)) for name in TABLES}
         return KnowledgeBase(
-            functions=dict(self.functions),
-            controls=dict(self.controls),
-            concepts=dict(self.concepts),
-            skills=dict(self.skills),
-            processes=dict(self.processes),
-            motives=list(self.motives),
-            scenarios=dict(self.scenarios),
-            families=dict(self.families),
+            **tables,
             files=list(self.files),
             sources=self.sources,
             learned=list(self.learned),

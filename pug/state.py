@@ -15,6 +15,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
+from pug import scope
 from pug.beliefs import (
     BeliefState,
     CCondition,
@@ -233,31 +234,16 @@ class CSkill:
 
 
 def _condition_only_vars(skill: ast.Skill) -> set[str]:
-    from pug.algebra import pattern_vars
-
-    bound = set()
-    for p in skill.elements:
-        bound |= set(pattern_vars(p))
-    target = skill.target.pattern if isinstance(skill.target, ast.Not) else skill.target
-    if target is not None:
-        bound |= set(pattern_vars(target))
-    by_conditions = set()
-    for c in skill.conditions:
-        if not isinstance(c, ast.Not):
-            by_conditions |= set(pattern_vars(c))
-    return by_conditions - bound
+    return {var for var, by in scope.bound_by(skill).items() if by == scope.CONDITIONS}
 
 
 def _control_inputs(skill: ast.Skill) -> set[str]:
-    from pug.algebra import id_vars
-    from pug.expr import free_vars
-
     out = set()
     for b in skill.binds:
-        out |= free_vars(b.expr)
+        out |= scope.free_vars(b.expr)
     for p in skill.control:
         for slot in p.slots:
-            out |= set(id_vars(slot.value)) if slot.attr == "id" else free_vars(slot.value)
+            out |= set(scope.id_vars(slot.value)) if slot.attr == "id" else scope.free_vars(slot.value)
     return out
 
 

@@ -385,13 +385,13 @@ def test_the_language_reference_covers_every_form_field_and_primitive():
     from pathlib import Path
 
     from pug.expr import PRIMITIVES
-    from pug.syntax.builder import FIELDS
+    from pug.syntax.forms import FORM_KEYWORDS, FORMS
 
     doc = (Path(__file__).parent.parent / "docs" / "language.md").read_text(encoding="utf-8")
-    for keyword in ast.FORM_KEYWORDS:
+    for keyword in FORM_KEYWORDS:
         assert f"### `{keyword}`" in doc, keyword
-    for allowed, _required in FIELDS.values():
-        for name in allowed:
+    for form in FORMS.values():
+        for name in form.allowed:
             assert f"`{name}`" in doc, name
     for name in PRIMITIVES:
         assert f"`{name}`" in doc, name

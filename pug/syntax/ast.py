@@ -270,11 +270,10 @@ class Family:
     max_cycles: int | None = None
     threshold: float | None = None
     span: Span | None = _span()
+    world_span: Span | None = _span()  # where the :world value is written
 
 
 Form = Include | Function | Control | Concept | Skill | Process | Motive | Scenario | Family
-
-FORM_KEYWORDS = ("include", "function", "control", "concept", "skill", "process", "motive", "scenario", "family")
 
 
 @dataclass(frozen=True, slots=True)

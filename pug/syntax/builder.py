@@ -1,7 +1,8 @@
 """The builder: S-expression models -> AST forms, collecting every structural error.
 
-Each top-level form is ``(keyword head :field value ...)``; FIELDS says which fields a
-form takes and which it requires. Errors do not stop the build: the offending form is
+Each top-level form is ``(keyword head :field value ...)``; the table of forms
+(pug/syntax/forms.py) says what its head is, which fields it takes and requires, and how
+each field's value is read. Errors do not stop the build: the offending form is
 skipped and the rest still checked, so `pug check` reports all of them in one run.
 """
 
@@ -11,21 +12,12 @@ import re
 
 from pug.errors import PugError, Span, did_you_mean
 from pug.syntax import ast
+from pug.syntax.forms import FORM_KEYWORDS, FORMS, REPEAT, Field, Form
 from pug.syntax.sexpr import Atom, SExpr, SList
 
-# form keyword -> (allowed fields, required fields)
+# form keyword -> (allowed fields, required fields), from the one table of forms
 FIELDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
-    "concept": ((":elements", ":conditions", ":binds", ":veracity"), ()),
-    "skill": ((":elements", ":conditions", ":binds", ":control", ":target"), (":control", ":target")),
-    "process": ((":elements", ":conditions", ":binds", ":changes"), (":changes",)),
-    "motive": ((":elements", ":conditions", ":binds", ":function", ":type"), (":function",)),
-    "scenario": ((":world", ":entities", ":goals", ":max-cycles", ":threshold"), (":entities", ":goals")),
-    "family": (
-        (":world", ":draw", ":entities", ":repeat", ":require", ":clearance", ":goals", ":max-cycles", ":threshold"),
-        (":entities", ":goals"),
-    ),
-    "repeat": ((":draw",), ()),
-    "control": ((":max",), (":max",)),
+    f.keyword: (f.allowed, f.required) for f in (*FORMS.values(), REPEAT)
 }
 
 
@@ -57,16 +49,17 @@ class Builder:
             self.fail(node, "expected a top-level form such as (concept ...) or (skill ...)")
             return None
         key = node.items[0]
-        if not (isinstance(key, Atom) and key.kind == "symbol" and key.text in ast.FORM_KEYWORDS):
+        if not (isinstance(key, Atom) and key.kind == "symbol" and key.text in FORM_KEYWORDS):
             text = key.text if isinstance(key, Atom) else "(...)"
             self.fail(
                 key,
-                f"unknown form '{text}'{did_you_mean(text, ast.FORM_KEYWORDS)}; "
-                f"expected one of {', '.join(ast.FORM_KEYWORDS)}",
+                f"unknown form '{text}'{did_you_mean(text, FORM_KEYWORDS)}; expected one of {', '.join(FORM_KEYWORDS)}",
             )
             return None
         count = len(self.errors)
-        built = getattr(self, "form_" + key.text)(node)
+        spec = FORMS[key.text]
+        builder = getattr(self, "form_" + key.text, None)
+        built = builder(node) if builder is not None else self.generic(node, spec)
         if len(self.errors) == count:
             return built
         name = form_name(node)
@@ -74,9 +67,113 @@ class Builder:
             self.broken.add(name)
         return None
 
-    def fields(self, node: SList, kind: str, start: int) -> dict[str, SExpr] | None:
+    def generic(self, node: SList, spec: Form) -> ast.Form | None:
+        """A form with a head of the table's kind followed by its fields."""
+        values: dict[str, object] = {}
+        if spec.head == "name":
+            if len(node.items) < 2 or not _is(node.items[1], "symbol"):
+                self.fail(node, f"{spec.keyword} needs a name: {spec.example}")
+                return None
+            values["name"] = node.items[1].text
+        else:
+            head = None
+            if len(node.items) > 1:
+                head = self.pattern(node.items[1], "match") if spec.head == "pattern" else self.head(node.items[1])
+            if head is None:
+                if len(node.items) <= 1:
+                    self.fail(node, f"{spec.keyword} needs a head such as {spec.example}")
+                return None
+            values["head"] = head
+        fields = self.fields(node, spec, 2)
+        if fields is None:
+            return None
+        for f in spec.fields:
+            if f.keyword in fields:
+                values[f.attr] = self.field_value(f, fields[f.keyword], spec.keyword)
+                if f.kind == "world" and "world_span" in spec.node.__dataclass_fields__:
+                    values["world_span"] = fields[f.keyword].span
+        if spec.keyword == "concept" and ":elements" not in fields and ":conditions" not in fields:
+            self.fail(node.items[0], "concept needs :elements or :conditions to match against")
+        return spec.node(**{k: v for k, v in values.items() if v is not None}, span=node.span)
+
+    def field_value(self, f: Field, raw: SExpr, kind: str) -> object:
+        """One field's value, read as the table of forms says (None after an error)."""
+        match f.kind:
+            case "patterns":
+                return self.patterns(raw, "match")
+            case "actions":
+                return self.patterns(raw, "expr")
+            case "entities":
+                entities = self.patterns(raw, "match")
+                for entity in entities:
+                    for slot in entity.slots:
+                        if not _constant(slot.value):
+                            self.fail(
+                                slot.span,
+                                f"entity attribute ^{slot.attr} must be a constant: a number, a symbol, "
+                                "a string or a tuple of them",
+                            )
+                return entities
+            case "conditions":
+                return self.conditions(raw)
+            case "binds":
+                return self.binds(raw)
+            case "expr":
+                return self.expr(raw)
+            case "exprs":
+                if not isinstance(raw, SList):
+                    self.fail(raw, "expected a list of tests, e.g. ((< ?x 9.5))")
+                    return ()
+                return tuple(e for e in (self.expr(i) for i in raw.items) if e is not None)
+            case "target":
+                return self.target(raw)
+            case "choice":
+                wanted = " or ".join(f.choices)
+                if not _is(raw, "symbol"):
+                    self.fail(raw, f"{kind} {f.keyword} must be {wanted}")
+                elif raw.text not in f.choices:
+                    self.fail(
+                        raw, f"{kind} {f.keyword} must be {wanted}, not '{raw.text}'{did_you_mean(raw.text, f.choices)}"
+                    )
+                else:
+                    return raw.text
+                return None
+            case "world":
+                if _is(raw, "symbol"):
+                    return raw.text
+                self.fail(raw, f"{kind} :world must be a name such as rover2d or process")
+                return None
+            case "count":
+                n = self.number(raw)
+                if n is None:
+                    return None
+                if int(n) != n or n < 1:
+                    self.fail(raw, f"{f.keyword} must be a positive integer")
+                return int(n)
+            case "fraction":
+                x = self.number(raw)
+                if x is not None and not 0.0 < x <= 1.0:
+                    self.fail(raw, f"{f.keyword} must lie in (0, 1]")
+                return None if x is None else float(x)
+            case "number":
+                x = self.number(raw)
+                return None if x is None else float(x)
+            case "positive":
+                x = self.number(raw)
+                if x is not None and x <= 0:
+                    self.fail(raw, f"a {kind}'s {f.keyword} must be positive")
+                return None if x is None else float(x)
+            case "repeats":
+                if not isinstance(raw, SList):
+                    self.fail(raw, "expected a list of repeats, e.g. ((?n (object ^id B ...) :draw (...)))")
+                    return ()
+                return tuple(r for r in (self.repeat(i) for i in raw.items) if r is not None)
+        raise AssertionError(f"field kind {f.kind!r} has no reader")
+
+    def fields(self, node: SList, spec: Form, start: int) -> dict[str, SExpr] | None:
         """Read ``:field value`` pairs from node.items[start:]."""
-        allowed, required = FIELDS[kind]
+        kind = spec.keyword
+        allowed, required = spec.allowed, spec.required
         found: dict[str, SExpr] = {}
         items = node.items
         i = start
@@ -129,197 +226,14 @@ class Builder:
         if len(items) < 3 or not _is(items[1], "symbol") or not _is(items[2], "attribute"):
             self.fail(node, "control takes an entity type and an attribute: (control robot ^move-rate :max 0.1)")
             return None
-        fields = self.fields(node, "control", 3)
+        spec = FORMS["control"]
+        fields = self.fields(node, spec, 3)
         if fields is None or ":max" not in fields:
             return None
-        bound = self.number(fields[":max"])
+        bound = self.field_value(spec.field(":max"), fields[":max"], "control")
         if bound is None:
             return None
-        if bound <= 0:
-            self.fail(fields[":max"], "a control's :max must be positive")
-        return ast.Control(items[1].text, items[2].text[1:], float(bound), node.span)
-
-    def form_concept(self, node: SList) -> ast.Concept | None:
-        head = self.pattern(node.items[1], "match") if len(node.items) > 1 else None
-        if head is None:
-            if len(node.items) <= 1:
-                self.fail(node, "concept needs a head such as (robot-at ^id (?r ?o))")
-            return None
-        fields = self.fields(node, "concept", 2)
-        if fields is None:
-            return None
-        if ":elements" not in fields and ":conditions" not in fields:
-            self.fail(node.items[0], "concept needs :elements or :conditions to match against")
-        return ast.Concept(
-            head=head,
-            elements=self.patterns(fields.get(":elements"), "match"),
-            conditions=self.conditions(fields.get(":conditions")),
-            binds=self.binds(fields.get(":binds")),
-            veracity=self.expr(fields[":veracity"]) if ":veracity" in fields else None,
-            span=node.span,
-        )
-
-    def form_skill(self, node: SList) -> ast.Skill | None:
-        head = self.head(node.items[1]) if len(node.items) > 1 else None
-        if head is None:
-            if len(node.items) <= 1:
-                self.fail(node, "skill needs a head such as (move-to ?r ?o)")
-            return None
-        fields = self.fields(node, "skill", 2)
-        if fields is None:
-            return None
-        return ast.Skill(
-            head=head,
-            elements=self.patterns(fields.get(":elements"), "match"),
-            conditions=self.conditions(fields.get(":conditions")),
-            binds=self.binds(fields.get(":binds")),
-            control=self.patterns(fields.get(":control"), "expr"),
-            target=self.target(fields[":target"]) if ":target" in fields else None,
-            span=node.span,
-        )
-
-    def form_process(self, node: SList) -> ast.Process | None:
-        head = self.head(node.items[1]) if len(node.items) > 1 else None
-        if head is None:
-            if len(node.items) <= 1:
-                self.fail(node, "process needs a head such as (move-wrt-object ?r ?o)")
-            return None
-        fields = self.fields(node, "process", 2)
-        if fields is None:
-            return None
-        return ast.Process(
-            head=head,
-            elements=self.patterns(fields.get(":elements"), "match"),
-            conditions=self.conditions(fields.get(":conditions")),
-            binds=self.binds(fields.get(":binds")),
-            changes=self.patterns(fields.get(":changes"), "expr"),
-            span=node.span,
-        )
-
-    def form_motive(self, node: SList) -> ast.Motive | None:
-        head = self.pattern(node.items[1], "match") if len(node.items) > 1 else None
-        if head is None:
-            if len(node.items) <= 1:
-                self.fail(node, "motive needs a head such as (robot-at ^id (?r ?o))")
-            return None
-        fields = self.fields(node, "motive", 2)
-        if fields is None:
-            return None
-        kind = "achievement"
-        if ":type" in fields:
-            t = fields[":type"]
-            if not _is(t, "symbol"):
-                self.fail(t, "motive :type must be achievement or maintenance")
-            elif t.text not in ("achievement", "maintenance"):
-                self.fail(
-                    t,
-                    f"motive :type must be achievement or maintenance, not '{t.text}'"
-                    f"{did_you_mean(t.text, ('achievement', 'maintenance'))}",
-                )
-            else:
-                kind = t.text
-        return ast.Motive(
-            head=head,
-            elements=self.patterns(fields.get(":elements"), "match"),
-            conditions=self.conditions(fields.get(":conditions")),
-            binds=self.binds(fields.get(":binds")),
-            function=self.expr(fields[":function"]) if ":function" in fields else None,
-            type=kind,
-            span=node.span,
-        )
-
-    def form_scenario(self, node: SList) -> ast.Scenario | None:
-        if len(node.items) < 2 or not _is(node.items[1], "symbol"):
-            self.fail(node, "scenario needs a name: (scenario approach :world rover2d ...)")
-            return None
-        fields = self.fields(node, "scenario", 2)
-        if fields is None:
-            return None
-        world = self.world(fields, "scenario")
-        entities = self.patterns(fields.get(":entities"), "match")
-        for entity in entities:
-            for slot in entity.slots:
-                if not _constant(slot.value):
-                    self.fail(
-                        slot.span,
-                        f"entity attribute ^{slot.attr} must be a constant: a number, a symbol, a string or a tuple of them",
-                    )
-        max_cycles, threshold = self.limits(fields)
-        return ast.Scenario(
-            name=node.items[1].text,
-            world=world,
-            world_span=fields[":world"].span if ":world" in fields else None,
-            entities=entities,
-            goals=self.conditions(fields.get(":goals")),
-            max_cycles=max_cycles,
-            threshold=threshold,
-            span=node.span,
-        )
-
-    def world(self, fields: dict[str, SExpr], kind: str) -> str:
-        """A scenario's or family's :world (default rover2d)."""
-        if ":world" not in fields:
-            return "rover2d"
-        if _is(fields[":world"], "symbol"):
-            return fields[":world"].text
-        self.fail(fields[":world"], f"{kind} :world must be a name such as rover2d or process")
-        return "rover2d"
-
-    def limits(self, fields: dict[str, SExpr]) -> tuple[int | None, float | None]:
-        """:max-cycles and :threshold of a scenario or family."""
-        max_cycles = None
-        if ":max-cycles" in fields:
-            n = self.number(fields[":max-cycles"])
-            if n is not None:
-                if int(n) != n or n < 1:
-                    self.fail(fields[":max-cycles"], ":max-cycles must be a positive integer")
-                max_cycles = int(n)
-        threshold = None
-        if ":threshold" in fields:
-            threshold = self.number(fields[":threshold"])
-            if threshold is not None and not 0.0 < threshold <= 1.0:
-                self.fail(fields[":threshold"], ":threshold must lie in (0, 1]")
-        return max_cycles, None if threshold is None else float(threshold)
-
-    def form_family(self, node: SList) -> ast.Family | None:
-        if len(node.items) < 2 or not _is(node.items[1], "symbol"):
-            self.fail(node, "family needs a name: (family approach :draw (...) :entities (...) ...)")
-            return None
-        fields = self.fields(node, "family", 2)
-        if fields is None:
-            return None
-        world = self.world(fields, "family")
-        repeats = []
-        raw = fields.get(":repeat")
-        if raw is not None:
-            if not isinstance(raw, SList):
-                self.fail(raw, "expected a list of repeats, e.g. ((?n (object ^id B ...) :draw (...)))")
-            else:
-                for item in raw.items:
-                    rep = self.repeat(item)
-                    if rep is not None:
-                        repeats.append(rep)
-        require = []
-        if ":require" in fields:
-            if not isinstance(fields[":require"], SList):
-                self.fail(fields[":require"], "expected a list of tests, e.g. ((< ?x 9.5))")
-            else:
-                require = [e for e in (self.expr(i) for i in fields[":require"].items) if e is not None]
-        clearance = self.number(fields[":clearance"]) if ":clearance" in fields else None
-        max_cycles, threshold = self.limits(fields)
-        return ast.Family(
-            name=node.items[1].text,
-            world=world,
-            draws=self.binds(fields.get(":draw")),
-            entities=self.patterns(fields.get(":entities"), "expr"),
-            repeats=tuple(repeats),
-            require=tuple(require),
-            clearance=None if clearance is None else float(clearance),
-            goals=self.conditions(fields.get(":goals")),
-            max_cycles=max_cycles,
-            threshold=threshold,
-            span=node.span,
-        )
+        return ast.Control(items[1].text, items[2].text[1:], bound, node.span)
 
     def repeat(self, node: SExpr) -> ast.Repeat | None:
         if not isinstance(node, SList) or len(node.items) < 2:
@@ -327,7 +241,7 @@ class Builder:
             return None
         count = self.expr(node.items[0])
         entity = self.pattern(node.items[1], "expr")
-        fields = self.fields(node, "repeat", 2)
+        fields = self.fields(node, REPEAT, 2)
         if count is None or entity is None or fields is None:
             return None
         return ast.Repeat(count, entity, self.binds(fields.get(":draw")), node.span)
@@ -517,7 +431,10 @@ def form_name(node: SExpr) -> tuple[str, str] | None:
     if not isinstance(node, SList) or len(node.items) < 2 or not _is(node.items[0], "symbol"):
         return None
     kind, second = node.items[0].text, node.items[1]
-    if kind in ("concept", "skill", "process", "motive"):
+    spec = FORMS.get(kind)
+    if spec is None:
+        return None
+    if spec.head in ("pattern", "head"):
         if isinstance(second, SList) and second.items and _is(second.items[0], "symbol"):
             return kind, second.items[0].text
         return None
@@ -525,7 +442,7 @@ def form_name(node: SExpr) -> tuple[str, str] | None:
         if _is(second, "symbol") and len(node.items) > 2 and _is(node.items[2], "attribute"):
             return kind, f"{second.text} {node.items[2].text}"
         return None
-    if kind in ("function", "scenario") and _is(second, "symbol"):
+    if (spec.head == "name" or kind == "function") and _is(second, "symbol"):
         return kind, second.text
     return None
 

@@ -15,6 +15,7 @@ import bisect
 import math
 
 from pug.syntax import ast
+from pug.syntax.forms import FORM_KEYWORDS, REPEAT, Field, form_of
 from pug.syntax.sexpr import Atom, Comment, SExpr, SList
 
 WIDTH = 88
@@ -88,18 +89,44 @@ def _binds(binds: tuple[ast.Bind, ...]) -> SList:
     return SList(tuple(SList((Atom("variable", "?" + b.var), _expr(b.expr))) for b in binds))
 
 
+def _field(f: Field, value) -> SExpr:
+    """One field's value as the table of forms says it is written."""
+    match f.kind:
+        case "patterns" | "actions" | "entities":
+            return SList(tuple(_pattern(p) for p in value))
+        case "conditions":
+            return SList(tuple(_condition(c) for c in value))
+        case "binds":
+            return _binds(value)
+        case "expr":
+            return _expr(value)
+        case "exprs":
+            return SList(tuple(_expr(e) for e in value))
+        case "target":
+            return _condition(value)
+        case "choice" | "world":
+            return _sym(value)
+        case "count":
+            return Atom("number", str(value))
+        case "fraction" | "number" | "positive":
+            return Atom("number", number_text(value))
+        case "repeats":
+            reps = []
+            for r in value:
+                items: list[SExpr] = [_expr(r.count), _pattern(r.entity)]
+                if r.draws:
+                    items += [_kw(":draw"), _field(REPEAT.field(":draw"), r.draws)]
+                reps.append(SList(tuple(items)))
+            return SList(tuple(reps))
+    raise AssertionError(f"field kind {f.kind!r} has no printer")
+
+
 def to_sexpr(form: ast.Form) -> SList:
-    """The S-expression a form prints as (fields left out when empty)."""
-    fields: list[tuple[str, SExpr]] = []
-
-    def add_common(f) -> None:
-        if f.elements:
-            fields.append((":elements", SList(tuple(_pattern(p) for p in f.elements))))
-        if f.conditions:
-            fields.append((":conditions", SList(tuple(_condition(c) for c in f.conditions))))
-        if f.binds:
-            fields.append((":binds", _binds(f.binds)))
-
+    """The S-expression a form prints as (fields left out when empty, unless the table
+    of forms says they are always written)."""
+    spec = form_of(form)
+    if spec is None:
+        raise TypeError(f"not a form: {form!r}")
     match form:
         case ast.Include(path=path):
             return SList((_sym("include"), _expr(ast.Str(path))))
@@ -107,76 +134,20 @@ def to_sexpr(form: ast.Form) -> SList:
             return SList(
                 (_sym("function"), _sym(name), SList(tuple(Atom("variable", "?" + p) for p in params)), _expr(body))
             )
-        case ast.Control(entity=entity, attr=attr, max=bound):
-            return SList(
-                (
-                    _sym("control"),
-                    _sym(entity),
-                    Atom("attribute", "^" + attr),
-                    _kw(":max"),
-                    Atom("number", number_text(bound)),
-                )
-            )
-        case ast.Concept():
-            head: SExpr = _pattern(form.head)
-            add_common(form)
-            if form.veracity is not None:
-                fields.append((":veracity", _expr(form.veracity)))
-        case ast.Skill():
-            head = _head(form.head)
-            add_common(form)
-            if form.control:
-                fields.append((":control", SList(tuple(_pattern(p) for p in form.control))))
-            if form.target is not None:
-                fields.append((":target", _condition(form.target)))
-        case ast.Process():
-            head = _head(form.head)
-            add_common(form)
-            fields.append((":changes", SList(tuple(_pattern(p) for p in form.changes))))
-        case ast.Motive():
-            head = _pattern(form.head)
-            add_common(form)
-            if form.function is not None:
-                fields.append((":function", _expr(form.function)))
-            fields.append((":type", _sym(form.type)))
-        case ast.Family():
-            head = _sym(form.name)
-            fields.append((":world", _sym(form.world)))
-            if form.draws:
-                fields.append((":draw", _binds(form.draws)))
-            fields.append((":entities", SList(tuple(_pattern(p) for p in form.entities))))
-            if form.repeats:
-                reps = []
-                for r in form.repeats:
-                    items: list[SExpr] = [_expr(r.count), _pattern(r.entity)]
-                    if r.draws:
-                        items += [_kw(":draw"), _binds(r.draws)]
-                    reps.append(SList(tuple(items)))
-                fields.append((":repeat", SList(tuple(reps))))
-            if form.require:
-                fields.append((":require", SList(tuple(_expr(e) for e in form.require))))
-            if form.clearance is not None:
-                fields.append((":clearance", Atom("number", number_text(form.clearance))))
-            fields.append((":goals", SList(tuple(_condition(c) for c in form.goals))))
-            if form.max_cycles is not None:
-                fields.append((":max-cycles", Atom("number", str(form.max_cycles))))
-            if form.threshold is not None:
-                fields.append((":threshold", Atom("number", number_text(form.threshold))))
-        case ast.Scenario():
-            head = _sym(form.name)
-            fields.append((":world", _sym(form.world)))
-            fields.append((":entities", SList(tuple(_pattern(p) for p in form.entities))))
-            fields.append((":goals", SList(tuple(_condition(c) for c in form.goals))))
-            if form.max_cycles is not None:
-                fields.append((":max-cycles", Atom("number", str(form.max_cycles))))
-            if form.threshold is not None:
-                fields.append((":threshold", Atom("number", number_text(form.threshold))))
+        case ast.Control(entity=entity, attr=attr):
+            head: list[SExpr] = [_sym(entity), Atom("attribute", "^" + attr)]
+        case _ if spec.head == "pattern":
+            head = [_pattern(form.head)]
+        case _ if spec.head == "head":
+            head = [_head(form.head)]
         case _:
-            raise TypeError(f"not a form: {form!r}")
-    keyword = type(form).__name__.lower()
-    items: list[SExpr] = [_sym(keyword), head]
-    for name, value in fields:
-        items += [_kw(name), value]
+            head = [_sym(form.name)]
+    items: list[SExpr] = [_sym(spec.keyword), *head]
+    for f in spec.fields:
+        value = getattr(form, f.attr)
+        if value is None or (value == () and not f.always):
+            continue
+        items += [_kw(f.keyword), _field(f, value)]
     return SList(tuple(items))
 
 
@@ -374,7 +345,7 @@ class _Layout:
             return
         fits = self._fits(node, out.col)
         items = node.items
-        is_form = top and items and isinstance(items[0], Atom) and items[0].text in ast.FORM_KEYWORDS
+        is_form = top and items and isinstance(items[0], Atom) and items[0].text in FORM_KEYWORDS
         if fits and (not top or _flat_form(node) or not (is_form and self._has_fields(node))):
             out.write(_flat(node))
             for c in self._inside(node):  # comments after the last item: end of the line

@@ -29,7 +29,7 @@ from lark.utils import TextSlice
 
 from pug.errors import PugError, Span
 from pug.resources import bundled
-from pug.syntax.ast import FORM_KEYWORDS
+from pug.syntax.forms import FORM_KEYWORDS
 from pug.syntax.sexpr import Atom, Comment, SExpr, SList
 
 UNCLOSED = "unbalanced '(': this list is never closed"
