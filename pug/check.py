@@ -29,22 +29,23 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 from pug import scope
-from pug.errors import PugError, Span, did_you_mean
+from pug.errors import PugError, PugWarning, Span, closest, did_you_mean
 from pug.expr import PRIMITIVES
 from pug.memory import KnowledgeBase
 from pug.syntax import ast
 from pug.syntax.forms import TABLES, form_of
 from pug.syntax.loader import Loader
+from pug.worlds import WORLDS, WorldInfo
 
 RANDOM_OPS = {"uniform": (2, 2), "integer": (2, 2), "choice": (1, None)}  # families only
-KNOWN_WORLDS = ("rover2d", "process", "gym")
 MISMATCH = "$MISMATCH"
 RESERVED = frozenset(PRIMITIVES) | {"cond"}  # operator names a `function` may not take
 
 
-def check_files(files: Iterable[str]) -> tuple[list[PugError], dict[str, str]]:
+def check_files(files: Iterable[str], warnings: list[PugError] | None = None) -> tuple[list[PugError], dict[str, str]]:
     """Load and check each file on its own (with its includes); every error found, each
-    once even when several files include the same one, and the texts they point into."""
+    once even when several files include the same one, and the texts they point into.
+    Warnings (PugWarning) are appended to `warnings` when given."""
     errors: list[PugError] = []
     sources: dict[str, str] = {}
     seen: set[tuple[Span | None, str]] = set()
@@ -53,13 +54,18 @@ def check_files(files: Iterable[str]) -> tuple[list[PugError], dict[str, str]]:
         loader.load(name)
         sources.update(loader.kb.sources)
         found = list(loader.errors)
-        found += Checker(loader.kb, loader.modules, broken=loader.broken, incomplete=loader.incomplete).run()
+        checker = Checker(loader.kb, loader.modules, broken=loader.broken, incomplete=loader.incomplete)
+        found += checker.run()
         found += _no_forms(str(name), loader, found)
-        for error in _ordered(found, loader.kb.files):
+        for error in _ordered(found + checker.warnings, loader.kb.files):
             key = (error.span, error.message)
             if key not in seen:
                 seen.add(key)
-                errors.append(error)
+                if isinstance(error, PugWarning):
+                    if warnings is not None:
+                        warnings.append(error)
+                else:
+                    errors.append(error)
     return errors, sources
 
 
@@ -203,7 +209,9 @@ class Checker:
         self.broken = broken
         self.incomplete = incomplete
         self.errors: list[PugError] = []
+        self.warnings: list[PugError] = []
         self._unbound_seen: set[str] = set()
+        self._first_state: list[tuple[ast.Scenario, WorldInfo, dict]] = []  # scenarios whose entities are sound
         self.concepts = kb.concepts
         self.functions = kb.functions
         # entity type -> where first used: in :elements, or (declared) in a scenario's
@@ -235,6 +243,10 @@ class Checker:
         source = self.kb.sources.get(span.file) if span is not None else None
         self.errors.append(PugError(span, message, source=source))
 
+    def warn(self, span: Span | None, message: str) -> None:
+        source = self.kb.sources.get(span.file) if span is not None else None
+        self.warnings.append(PugWarning(span, message, source=source))
+
     def missing_ok(self, kind: str, name: str) -> bool:
         """Whether an undefined name may just be one whose definition failed to load."""
         return self.incomplete or (kind, name) in self.broken
@@ -248,6 +260,7 @@ class Checker:
                 check(form)
         self.check_recursive_functions()
         self.check_concept_cycles()
+        self.check_changed_attributes()
         return self.errors
 
     # ------------------------------------------------------------ expressions
@@ -463,6 +476,15 @@ class Checker:
             v = slot.value
             if isinstance(v, ast.Sym) and v.name in ("+", "-"):
                 continue  # a qualitative sign (paper §3.1)
+            if isinstance(v, (ast.Sym, ast.Str, ast.Tuple)) and not (isinstance(v, ast.Sym) and v.name == MISMATCH):
+                shown = f"'{v.name}'" if isinstance(v, ast.Sym) else "a string" if isinstance(v, ast.Str) else "a list"
+                hint = did_you_mean(v.name, ["+", "-"]) if isinstance(v, ast.Sym) else ""
+                self.error(
+                    v.span or slot.span,
+                    f"control value of ^{slot.attr} is {shown}: it must be + or - (a qualitative control) "
+                    f"or a numeric expression{hint}",
+                )
+                continue
             self.value(v, bound, ":control", mismatch=True)
 
     def check_process(self, p: ast.Process) -> None:
@@ -495,12 +517,19 @@ class Checker:
         if m.function is not None:
             self.expr(m.function, bound, ":function")
 
-    def check_scenario(self, s: ast.Scenario) -> None:
-        if s.world not in KNOWN_WORLDS:
-            hint = did_you_mean(s.world, KNOWN_WORLDS)
+    def known_world(self, form: ast.Scenario | ast.Family) -> WorldInfo | None:
+        world = WORLDS.get(form.world)
+        if world is None:
+            names = tuple(WORLDS)
             self.error(
-                s.world_span or s.span, f"unknown world '{s.world}': :world is {' or '.join(KNOWN_WORLDS)}{hint}"
+                form.world_span or form.span,
+                f"unknown world '{form.world}': :world is {' or '.join(names)}{did_you_mean(form.world, names)}",
             )
+        return world
+
+    def check_scenario(self, s: ast.Scenario) -> None:
+        count = len(self.errors)
+        world = self.known_world(s)
         ids: dict[object, Span | None] = {}
         for entity in s.entities:
             ident = entity.get("id")
@@ -536,12 +565,168 @@ class Checker:
                     if isinstance(item, ast.Sym) and item.name not in ids:
                         hint = did_you_mean(item.name, [str(i) for i in ids])
                         self.error(item.span, f"goal names '{item.name}', which no entity in :entities has{hint}")
+        if world is None or len(self.errors) > count:
+            return
+        if not self.world_entities(s, world) or world.percepts is None:
+            return  # one mistake, one error: no goal is judged against entities already wrong
+        first = world.percepts(s, self.kb)
+        self._first_state.append((s, world, first))
+        for goal in s.goals:
+            if isinstance(goal, ast.Pattern) and goal.type in self.concepts:
+                ids = [_constant(i) for i in _id_items(goal.get("id"))]
+                reason = self.why_no_belief(goal.type, ids, first, world, frozenset())
+                if reason is not None:
+                    self.error(goal.span, f"goal {_text(goal)} can have no belief in the initial state: {reason}")
+
+    # ------------------------------------------------------------ scenarios and their worlds
+    def world_entities(self, s: ast.Scenario, world: WorldInfo) -> bool:
+        """Hold a scenario's entities to what its world declares; True when they pass."""
+        count = len(self.errors)
+        if world.types is None:
+            if world.known is not None:
+                self.known_entities(s, world)
+            return len(self.errors) == count
+        names = [t.name for t in world.types]
+        for entity in s.entities:
+            etype = world.entity_type(entity.type)
+            if etype is None:
+                self.error(
+                    entity.span,
+                    f"{world.name} has no entity type '{entity.type}' (its entities are "
+                    f"{' and '.join(names)}){did_you_mean(entity.type, names)}",
+                )
+                continue
+            ident = entity.get("id")
+            label = f"{entity.type} {_show(ident)}" if ident is not None else f"this {entity.type}"
+            allowed = [a.name for a in etype.attributes]
+            meant: set[str] = set()  # misspelt attributes' likely names: not also reported missing
+            for slot in entity.slots:
+                attr = etype.attribute(slot.attr)
+                if attr is None:
+                    near = closest(slot.attr, allowed)
+                    if near is not None:
+                        meant.add(near)
+                    hint = f" (did you mean ^{near}?)" if near else ""
+                    self.error(
+                        slot.span,
+                        f"unknown attribute ^{slot.attr} of a {entity.type} in {world.name}{hint}; "
+                        f"a {entity.type} takes {', '.join('^' + a for a in allowed)}",
+                    )
+                    continue
+                problem = attr.problem(_constant(slot.value))
+                if problem is not None:
+                    self.error(slot.value.span or slot.span, f"{label}: {problem}")
+            given = {slot.attr for slot in entity.slots}
+            missing = [a for a in etype.required if a not in given and a not in meant and a != "id"]
+            if missing:
+                self.error(
+                    entity.span,
+                    f"{label} has no {_and(['^' + m for m in missing])}: a {entity.type} in {world.name} "
+                    f"needs {_and(['^' + r for r in etype.required])}",
+                )
+        return len(self.errors) == count
+
+    def known_entities(self, s: ast.Scenario, world: WorldInfo) -> None:
+        """A world that takes entities as listed (process): warn of types and attributes no
+        knowledge mentions, which are most likely misspelt."""
+        known = world.known(self.kb)
+        for entity in s.entities:
+            attrs = known.get(entity.type)
+            if attrs is None:
+                hint = did_you_mean(entity.type, list(known))
+                self.warn(entity.span, f"no knowledge mentions entity type '{entity.type}'{hint}")
+                continue
+            for slot in entity.slots:
+                if slot.attr != "id" and slot.attr not in attrs:
+                    near = closest(slot.attr, attrs)
+                    hint = f" (did you mean ^{near}?)" if near else ""
+                    self.warn(slot.span, f"no knowledge uses ^{slot.attr} of a {entity.type}{hint}")
+
+    def why_no_belief(self, name: str, ids: list, state: dict, world: WorldInfo, seen: frozenset) -> str | None:
+        """Why concept `name` can have no instance about entities `ids` in `state` (the
+        first percepts), or None when it may. Only what cannot change is judged: entity
+        types, ^id, constants in patterns and attributes an entity lacks."""
+        concept = self.concepts.get(name)
+        if concept is None or name in seen:
+            return None
+        heads = _id_items(concept.head.get("id"))
+        if len(heads) != len(ids):
+            return f"it names {len(ids)} entities, but {name}'s head has {len(heads)} in its ^id"
+        env: dict[str, object] = {}
+        for h, value in zip(heads, ids, strict=True):
+            if isinstance(h, ast.Var):
+                env[h.name] = value
+            elif _constant(h) != value:
+                return f"{name}'s head has ^id {_show(h)} there, not {value}"
+        percepts = [*concept.elements, *(p for p in scope.positive(concept.conditions) if p.type not in self.concepts)]
+        for pattern in percepts:
+            reason = self.why_no_match(pattern, env, state, world)
+            if reason is not None:
+                return f"{name}'s element {_text(pattern)} {reason}"
+        for p in scope.positive(concept.conditions):
+            if p.type not in self.concepts:
+                continue
+            items = _id_items(p.get("id"))
+            if items and all(not isinstance(i, ast.Var) or i.name in env for i in items):
+                sub = [env[i.name] if isinstance(i, ast.Var) else _constant(i) for i in items]
+                reason = self.why_no_belief(p.type, sub, state, world, seen | {name})
+                if reason is not None:
+                    return f"{name} needs {_text(p)}, and {reason}"
+        return None
+
+    def why_no_match(self, pattern: ast.Pattern, env: dict, state: dict, world: WorldInfo) -> str | None:
+        rows = state.get(pattern.type, [])
+        ident = pattern.get("id")
+        wanted = None
+        if isinstance(ident, ast.Var) and ident.name in env:
+            wanted = env[ident.name]
+        elif isinstance(ident, (ast.Num, ast.Sym, ast.Str)):
+            wanted = _constant(ident)
+        if wanted is not None:
+            rows = [r for r in rows if r.get("id") == wanted]
+            if not rows:
+                other = next((t for t, rs in state.items() for r in rs if r.get("id") == wanted), None)
+                if other is not None:
+                    return f"needs {wanted} to be a {pattern.type}, but {wanted} is a {other}"
+                return f"needs a {pattern.type} {wanted}, and there is none"
+        if not rows:
+            return f"needs a {pattern.type}, and the scenario has none"
+        reasons = [_mismatch(pattern, row, world) for row in rows]
+        if all(reasons):
+            return f"matches no {pattern.type}: {rows[0].get('id')} {reasons[0]}"
+        good = [row for row, why in zip(rows, reasons, strict=True) if why is None]
+        if isinstance(ident, ast.Var) and ident.name not in env and len(good) == 1:
+            env[ident.name] = good[0].get("id")
+        return None
+
+    def check_changed_attributes(self) -> None:
+        """A process that changes an attribute no entity of its type has (in the first state
+        of every sound scenario loaded) changes nothing: warn."""
+        if not self._first_state:
+            return
+        have: dict[str, set[str]] = {}
+        for _scenario, _world, state in self._first_state:
+            for etype, rows in state.items():
+                for row in rows:
+                    have.setdefault(etype, set()).update(row)
+        for process in self.kb.processes.values():
+            for change in process.changes:
+                attrs = have.get(change.type)
+                if attrs is None:
+                    continue
+                for slot in change.slots:
+                    if slot.attr != "id" and slot.attr not in attrs:
+                        near = closest(slot.attr, attrs - {"id"})
+                        hint = f" (did you mean ^{near}?)" if near else ""
+                        self.warn(
+                            slot.span,
+                            f"process '{process.name}' changes ^{slot.attr} of a {change.type}, "
+                            f"but no {change.type} in the scenarios loaded has it{hint}",
+                        )
 
     def check_family(self, f: ast.Family) -> None:
         """A family: draws in order, entity values over draws, known world and goals."""
-        if f.world not in KNOWN_WORLDS:
-            hint = did_you_mean(f.world, KNOWN_WORLDS)
-            self.error(f.span, f"unknown world '{f.world}': :world is {' or '.join(KNOWN_WORLDS)}{hint}")
+        self.known_world(f)
         self._random_ok = True
         try:
             bound: set[str] = set()
@@ -626,3 +811,48 @@ def _show(value: ast.Value) -> str:
         return "(" + " ".join(_show(v) for v in value.items) + ")"
     c = _constant(value)
     return str(c)
+
+
+def _id_items(value: ast.Value | None) -> tuple[ast.Expr, ...]:
+    if value is None:
+        return ()
+    return value.items if isinstance(value, ast.Tuple) else (value,)
+
+
+def _mismatch(pattern: ast.Pattern, row: dict, world: WorldInfo) -> str | None:
+    """Why a percept pattern cannot match this entity, whatever its numbers: an attribute
+    it lacks, or a constant it does not have."""
+    etype = world.entity_type(pattern.type)
+    for slot in pattern.slots:
+        if slot.attr == "id":
+            continue
+        if slot.attr not in row:
+            hidden = etype is not None and slot.attr in etype.hidden
+            note = f" ({world.name} does not let the agent perceive it)" if hidden else ""
+            return f"has no ^{slot.attr}{note}"
+        v = slot.value
+        if isinstance(v, (ast.Num, ast.Sym, ast.Str)) and _constant(v) != row[slot.attr]:
+            return f"has ^{slot.attr} {row[slot.attr]}, not {_show(v)}"
+    return None
+
+
+def _text(p: ast.Pattern) -> str:
+    """A pattern as written, for messages: (robot-at ^id (R1 O1))."""
+    parts = [p.type]
+    for slot in p.slots:
+        parts += ["^" + slot.attr, _show_value(slot.value)]
+    return "(" + " ".join(parts) + ")"
+
+
+def _show_value(v: ast.Value) -> str:
+    if isinstance(v, ast.Tuple):
+        return "(" + " ".join(_show_value(i) for i in v.items) + ")"
+    if isinstance(v, ast.Var):
+        return "?" + v.name
+    if isinstance(v, (ast.Num, ast.Sym, ast.Str)):
+        return _show(v)
+    return "(...)"
+
+
+def _and(words: list[str]) -> str:
+    return words[0] if len(words) == 1 else ", ".join(words[:-1]) + " and " + words[-1]

@@ -28,6 +28,8 @@ class Span:
 class PugError(Exception):
     """A mistake in user input: a file, its syntax, its meaning, or a runtime fault."""
 
+    severity = "error"
+
     def __init__(self, span: Span | None, message: str, *, source: str | None = None) -> None:
         super().__init__(message)
         self.span = span
@@ -36,7 +38,7 @@ class PugError(Exception):
 
     def render(self, sources: dict[str, str] | None = None) -> str:
         where = str(self.span) if self.span else "unknown location"
-        lines = [f"{where}: error: {self.message}"]
+        lines = [f"{where}: {self.severity}: {self.message}"]
         if self.source is None and sources and self.span is not None:
             self.source = sources.get(self.span.file)
         text = self._source_line()
@@ -60,6 +62,13 @@ class PugError(Exception):
         return None
 
 
+class PugWarning(PugError):
+    """Something that is probably a mistake but does not stop a run: printed as
+    ``FILE:LINE:COL: warning: MESSAGE``, and the exit status is left alone."""
+
+    severity = "warning"
+
+
 class PugErrors(PugError):
     """Several user errors found in one pass, reported together. A PugError itself, so
     one `except PugError` catches every user error (the Python API promises that)."""
@@ -76,9 +85,15 @@ class PugErrors(PugError):
         return "\n".join(e.render(sources) for e in self.errors)
 
 
-def did_you_mean(name: str, candidates) -> str:
-    """A ' (did you mean X?)' suffix for a near-miss name, or ''."""
+def closest(name: str, candidates) -> str | None:
+    """The near-miss of `name` among candidates, or None."""
     import difflib
 
     close = difflib.get_close_matches(name, sorted(set(candidates)), n=1, cutoff=0.6)
-    return f" (did you mean '{close[0]}'?)" if close else ""
+    return close[0] if close else None
+
+
+def did_you_mean(name: str, candidates) -> str:
+    """A ' (did you mean X?)' suffix for a near-miss name, or ''."""
+    close = closest(name, candidates)
+    return f" (did you mean '{close}'?)" if close else ""

@@ -234,7 +234,11 @@ class CSkill:
 
 
 def _condition_only_vars(skill: ast.Skill) -> set[str]:
-    return {var for var, by in scope.bound_by(skill).items() if by == scope.CONDITIONS}
+    """Variables only :conditions bind (not :elements, nor any slot of the :target)."""
+    by_conditions = {var for var, by in scope.bound_by(skill).items() if by == scope.CONDITIONS}
+    if skill.target is None:
+        return by_conditions
+    return by_conditions - set(scope.pattern_vars(scope.condition_pattern(skill.target)))
 
 
 def _control_inputs(skill: ast.Skill) -> set[str]:

@@ -47,7 +47,11 @@ def step(world, move=0.0, turn=0.0):
 
 
 def test_worlds_are_registered():
-    assert WORLDS == {"rover2d": Rover2D, "process": ProcessWorld, "gym": GymWorld}
+    assert {name: w.make for name, w in WORLDS.items()} == {
+        "rover2d": Rover2D,
+        "process": ProcessWorld,
+        "gym": GymWorld,
+    }
 
 
 # ---------------------------------------------------------------- rover2d perception

@@ -35,6 +35,7 @@ from pug.beliefs import Percepts
 from pug.errors import PugError
 from pug.state import Controls
 from pug.worlds.base import WorldEvent, entity_rows
+from pug.worlds.entities import WorldInfo
 
 CONFIG = "gym"
 OBSERVATION, ACTION = "observation", "action"
@@ -183,3 +184,10 @@ def _reference(value) -> str | None:
         if isinstance(value[1], (int, float)) and int(value[1]) == value[1]:
             return value[0]
     return None
+
+
+WORLD = WorldInfo(
+    "gym",
+    GymWorld,
+    "drives a Gymnasium environment (extra pug[gym]); the scenario's entities map it",
+)

@@ -27,6 +27,7 @@ import copy
 from pug.beliefs import BeliefState, Inference, Percepts
 from pug.state import Controls, StateProcessor, apply_increments, with_controls
 from pug.worlds.base import WorldEvent, entity_rows
+from pug.worlds.entities import WorldInfo
 
 
 class ProcessWorld:
@@ -47,14 +48,8 @@ class ProcessWorld:
         self.version = self.kb.version
 
     def reset(self) -> None:
-        self.entities: Percepts = {}
-        self.types: dict[object, str] = {}
-        for etype, attrs in entity_rows(self.scenario.entities):
-            for etype2, attr in self.kb.controls:
-                if etype2 == etype:
-                    attrs.setdefault(attr, 0.0)
-            self.entities.setdefault(etype, []).append(attrs)
-            self.types[attrs.get("id")] = etype
+        self.entities: Percepts = initial_entities(self.scenario, self.kb)
+        self.types: dict[object, str] = {e.get("id"): etype for etype, rows in self.entities.items() for e in rows}
         self.controls: Controls = {}
         self.history: list[dict] = [self.truth()]
 
@@ -89,3 +84,42 @@ class ProcessWorld:
     def out_of_fuel(self) -> bool:
         fuels = [e["fuel"] for rows in self.entities.values() for e in rows if isinstance(e.get("fuel"), (int, float))]
         return bool(fuels) and all(f <= 0.0 for f in fuels)
+
+
+def initial_entities(scenario, kb) -> Percepts:
+    """The entities as the scenario lists them, each declared control attribute of its
+    type added at 0: the first state, and what the agent perceives of it."""
+    entities: Percepts = {}
+    for etype, attrs in entity_rows(scenario.entities):
+        for etype2, attr in kb.controls:
+            if etype2 == etype:
+                attrs.setdefault(attr, 0.0)
+        entities.setdefault(etype, []).append(attrs)
+    return entities
+
+
+def known_attributes(kb) -> dict[str, set[str]]:
+    """Entity type -> the attributes some knowledge mentions for it: in :elements,
+    :conditions on entity types, :control, :changes and control declarations. The process
+    world takes any entity; these are what its knowledge can see of them."""
+    out: dict[str, set[str]] = {}
+    for etype, attr in kb.controls:
+        out.setdefault(etype, set()).add(attr)
+    forms = [*kb.concepts.values(), *kb.skills.values(), *kb.processes.values(), *kb.motives]
+    for form in forms:
+        patterns = [*form.elements, *getattr(form, "control", ()), *getattr(form, "changes", ())]
+        patterns += [c.pattern if hasattr(c, "pattern") else c for c in form.conditions]
+        for p in patterns:
+            if p.type not in kb.concepts:
+                out.setdefault(p.type, set()).update(slot.attr for slot in p.slots)
+    return out
+
+
+WORLD = WorldInfo(
+    "process",
+    ProcessWorld,
+    "the knowledge base's own processes are the dynamics; entities exactly as listed",
+    None,
+    known=known_attributes,
+    percepts=initial_entities,
+)

@@ -33,6 +33,7 @@ import math
 from pug.beliefs import Percepts
 from pug.state import Controls
 from pug.worlds.base import WorldEvent, entity_rows
+from pug.worlds.entities import Attribute, EntityType, WorldInfo
 
 SIZE = 10.0
 MAX_MOVE = 0.1
@@ -150,3 +151,43 @@ def wrap180(a: float) -> float:
 
 def _clamp(v: float, m: float) -> float:
     return max(-m, min(m, v))
+
+
+# ---------------------------------------------------------------- what a scenario may say
+
+_INSIDE = " (the robot must start inside the 10 x 10 square)"
+ENTITY_TYPES = (
+    EntityType(
+        "robot",
+        (
+            Attribute("id", "any", required=True),
+            Attribute("x", required=True, low=0.0, high=SIZE, why=_INSIDE),
+            Attribute("y", required=True, low=0.0, high=SIZE, why=_INSIDE),
+            Attribute("heading"),
+            Attribute("radius", positive=True),
+            Attribute("fuel", low=0.0, why=" (fuel cannot be negative)"),
+        ),
+        derived=("move-rate", "turn-rate"),
+        hidden=GEOMETRY,
+    ),
+    EntityType(
+        "object",
+        (
+            Attribute("id", "any", required=True),
+            Attribute("type", "symbol", required=True, choices=("target", "obstacle")),
+            Attribute("x", required=True),
+            Attribute("y", required=True),
+            Attribute("radius", positive=True),
+        ),
+        derived=("distance", "angle"),
+        hidden=("x", "y"),
+    ),
+)
+
+WORLD = WorldInfo(
+    "rover2d",
+    Rover2D,
+    "the paper's §5.1 world: robots and circular objects in a 10 x 10 square",
+    ENTITY_TYPES,
+    percepts=lambda scenario, kb: Rover2D(scenario).perceive(),
+)
