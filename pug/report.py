@@ -81,20 +81,13 @@ class Reporter:
         self.console.print(Text.assemble((f"cycle {cycle:>4}  ", "dim"), *parts))
 
     # ------------------------------------------------------------ the story (§5.5)
-    def _on_retrieval_failure(self, r: dict) -> None:
-        self._event(r["cycle"], ("no skill", "yellow"), f" for {r['goal']} ({r['where']})")
+    def _tell(self, r: dict) -> None:
+        told = story(r)
+        if told is not None:
+            (label, style), rest = told
+            self._event(r["cycle"], (label, style), rest)
 
-    def _on_learned(self, r: dict) -> None:
-        where = r.get("where")
-        self._event(
-            r["cycle"],
-            (f"learned {r['kind']}", "bold green"),
-            f" {r['name']} for {r['goal']}",
-            f" — {where}" if where else "",
-        )
-
-    def _on_learning_failure(self, r: dict) -> None:
-        self._event(r["cycle"], ("cannot learn", "bold red"), f": {r['message']}")
+    _on_retrieval_failure = _on_learned = _on_learning_failure = _on_collision = _on_cancel = _tell
 
     def _on_intention_started(self, r: dict) -> None:
         text, cycle = r["intention"], r["cycle"]
@@ -105,25 +98,17 @@ class Reporter:
             self._flickering.add(text)
             return
         self._flickering.discard(text)
-        self._event(cycle, ("start", "cyan"), f" {text} ({r['reason']})")
+        self._tell(r)
 
     def _on_intention_stopped(self, r: dict) -> None:
         text = r["intention"]
         self._stopped_at[text] = r["cycle"]
-        if text in self._flickering:
-            return
-        self._event(r["cycle"], ("stop", "magenta"), f" {text} ({r['reason']})")
-
-    def _on_collision(self, r: dict) -> None:
-        a, b = (list(r["entities"]) + ["?", "?"])[:2]
-        self._event(r["cycle"], ("collision", "bold red"), f" {a} touches {b}")
-
-    def _on_cancel(self, r: dict) -> None:
-        self._event(r["cycle"], ("controls cancel", "bold yellow"), f" {r['text']}")
+        if text not in self._flickering:
+            self._tell(r)
 
     def _on_stop(self, r: dict) -> None:
         if not r["achieved"]:
-            self._event(r["cycle"], ("run stops", "bold red"), f": {r['reason']}")
+            self._tell(r)
 
     # ------------------------------------------------------------ -v and -vv
     def _on_cycle(self, r: dict) -> None:
@@ -171,6 +156,31 @@ class Reporter:
         if self.quiet:
             return
         self.console.print(summary_table(session, result))
+
+
+def story(r: dict) -> tuple[tuple[str, str], str] | None:
+    """A story record in words: ((label, rich style), the rest), or None for other kinds.
+    The console and `pug view` tell events the same way."""
+    kind = r["type"]
+    if kind == "retrieval-failure":
+        return ("no skill", "yellow"), f" for {r['goal']} ({r['where']})"
+    if kind == "learned":
+        where = f" — {r['where']}" if r.get("where") else ""
+        return (f"learned {r['kind']}", "bold green"), f" {r['name']} for {r['goal']}{where}"
+    if kind == "learning-failure":
+        return ("cannot learn", "bold red"), f": {r['message']}"
+    if kind == "intention-started":
+        return ("start", "cyan"), f" {r['intention']} ({r['reason']})"
+    if kind == "intention-stopped":
+        return ("stop", "magenta"), f" {r['intention']} ({r['reason']})"
+    if kind == "collision":
+        a, b = (list(r["entities"]) + ["?", "?"])[:2]
+        return ("collision", "bold red"), f" {a} touches {b}"
+    if kind == "cancel":
+        return ("controls cancel", "bold yellow"), f" {r['text']}"
+    if kind == "stop":
+        return ("run stops", "bold red"), f": {r['reason']}"
+    return None
 
 
 def summary_table(session, result) -> Table:

@@ -167,29 +167,17 @@ def _simulated(records, cycles, plans, robots) -> dict[int, list[dict]]:
 
 
 def _events(records: list[dict]) -> list[dict]:
+    """The story (as the console tells it) with each event's cycle."""
+    from pug.report import story
+
     out = []
     for r in records:
-        kind = r["type"]
-        if kind == "learned":
-            text = f"learned {r['kind']} {r['name']} for {r['goal']}"
-        elif kind == "learning-failure":
-            text = f"cannot learn: {r['message']}"
-        elif kind == "retrieval-failure":
-            text = f"no skill for {r['goal']} ({r['where']})"
-        elif kind == "intention-started":
-            text = f"start {r['intention']} ({r['reason']})"
-        elif kind == "intention-stopped":
-            text = f"stop {r['intention']} ({r['reason']})"
-        elif kind == "collision":
-            text = f"collision: {' touches '.join(map(str, r['entities']))}"
-        elif kind == "cancel":
-            text = f"controls cancel: {r['text']}"
-        elif kind == "stop":
-            text = f"run stops: {r['reason']}"
-        else:
+        told = story(r)
+        if told is None:
             continue
-        event = {"cycle": r.get("cycle", 0), "type": kind, "text": text}
-        if kind == "collision":
+        (label, _style), rest = told
+        event = {"cycle": r.get("cycle", 0), "type": r["type"], "text": label + rest}
+        if r["type"] == "collision":
             event["entities"] = [str(e) for e in r["entities"]]
         out.append(event)
     return out

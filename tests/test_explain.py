@@ -21,6 +21,25 @@ HERE = Path(__file__).parent
 CANCEL = HERE / "explain" / "cancel.pug"
 
 
+def straight_at(write, skill: str, objects: str, goal: str):
+    """A scenario file: the rover kb, one skill driving ^move-rate + toward `goal`'s object."""
+    return write(
+        f"{skill[:20]}.pug",
+        f"""
+        (include "{SCENARIOS.parent / "kb" / "rover.pug"}")
+        (skill ({skill} ?r ?o)
+          :elements ((robot ^id ?r) (object ^id ?o))
+          :control ((robot ^id ?r ^move-rate +))
+          :target (robot-at ^id (?r ?o)))
+        (scenario straight
+          :world rover2d
+          :entities ((robot ^id R1 ^x 2.0 ^y 5.0 ^heading 0.0 ^radius 0.15 ^fuel 50.0) {objects})
+          :goals ((robot-at ^id {goal}))
+          :max-cycles 40)
+        """,
+    )
+
+
 def kinds(rows):
     return [r["type"] for r in rows]
 
@@ -264,23 +283,8 @@ def test_summary_shows_the_threshold_and_leaves_out_what_the_world_lacks(pug_cli
 def test_long_names_are_never_folded(pug_cli, write):
     """Learned names run long; in a table they stay on one line when stdout is not a terminal."""
     name = "drive-straight-ahead-toward-the-target-until-it-is-reached-at-last-and-then-some"
-    scenario = write(
-        "long.pug",
-        f"""
-        (include "{SCENARIOS.parent / "kb" / "rover.pug"}")
-        (skill ({name} ?r ?o)
-          :elements ((robot ^id ?r) (object ^id ?o))
-          :control ((robot ^id ?r ^move-rate +))
-          :target (robot-at ^id (?r ?o)))
-        (scenario long
-          :world rover2d
-          :entities ((robot ^id R1 ^x 2.0 ^y 5.0 ^heading 0.0 ^radius 0.15 ^fuel 50.0)
-                     (object ^id O1 ^type target ^x 5.0 ^y 5.0 ^radius 0.4))
-          :goals ((robot-at ^id (R1 O1)))
-          :max-cycles 3)
-        """,
-    )
-    ran = pug_cli("run", scenario, "--no-learn")
+    scenario = straight_at(write, name, "(object ^id O1 ^type target ^x 5.0 ^y 5.0 ^radius 0.4)", "(R1 O1)")
+    ran = pug_cli("run", scenario, "--no-learn", "--max-cycles", 3)
     row = next(line for line in ran.stdout.splitlines() if "intentions used" in line)
     assert name in row
 
@@ -296,22 +300,9 @@ def test_watch_levels(pug_cli):
 
 def test_collisions_are_in_the_story(pug_cli, write):
     """A robot driven straight into an obstacle with no way to avoid it."""
-    scenario = write(
-        "crash.pug",
-        f"""
-        (include "{SCENARIOS.parent / "kb" / "rover.pug"}")
-        (skill (drive ?r ?o)
-          :elements ((robot ^id ?r) (object ^id ?o))
-          :control ((robot ^id ?r ^move-rate +))
-          :target (robot-at ^id (?r ?o)))
-        (scenario crash
-          :world rover2d
-          :entities ((robot ^id R1 ^x 2.0 ^y 5.0 ^heading 0.0 ^radius 0.15 ^fuel 50.0)
-                     (object ^id O1 ^type obstacle ^x 3.0 ^y 5.0 ^radius 0.3)
-                     (object ^id O2 ^type target ^x 6.0 ^y 5.0 ^radius 0.4))
-          :goals ((robot-at ^id (R1 O2)))
-          :max-cycles 40)
-        """,
+    obstacle = "(object ^id O1 ^type obstacle ^x 3.0 ^y 5.0 ^radius 0.3)"
+    scenario = straight_at(
+        write, "drive", obstacle + " (object ^id O2 ^type target ^x 6.0 ^y 5.0 ^radius 0.4)", "(R1 O2)"
     )
     ran = pug_cli("run", scenario, "--no-learn")
     assert "collision R1 touches O1" in ran.stdout
@@ -339,3 +330,29 @@ def test_plot_of_a_process_world_shows_every_entity(pug_cli, tmp_path):
     assert "achieved in" in svg and "NOT" not in svg
     assert "M1" in svg  # the marker never moves, yet it is drawn
     assert "C1 ^force" in svg and "affordance (force-plus-to-cart-at C1 M1)" in svg
+
+
+def test_explain_names_an_affordance_that_fell_to_zero(pug_cli, tmp_path):
+    """From the records alone: an intention stopped by its affordance and never restarted."""
+    rows = [
+        {"type": "header", "scenario": "s", "world": "process", "options": {"threshold": 0.99}},
+        *(
+            {"type": "cycle", "cycle": c, "entities": {}, "controls": {}, "intentions": [], "beliefs": [], "goals": []}
+            for c in range(30)
+        ),
+        {"type": "intention-started", "cycle": 0, "intention": "(push C1)", "reason": "affordance 0.500 > 0"},
+        {"type": "intention-stopped", "cycle": 4, "intention": "(push C1)", "reason": "affordance fell to 0"},
+        {
+            "type": "stop",
+            "cycle": 29,
+            "achieved": False,
+            "reason": "stuck: no intention runs",
+            "cause": {"kind": "idle", "why": "no intention runs", "since": 5},
+        },
+        {"type": "summary", "achieved": False, "cycles": 29, "collisions": 0, "reason": "stuck: no intention runs"},
+    ]
+    trace = tmp_path / "t.jsonl"
+    trace.write_text("".join(json.dumps(r) + "\n" for r in rows), encoding="utf-8")
+    out = pug_cli("explain", trace).stdout
+    assert "no intention runs since cycle 5" in out
+    assert "the affordance of (push C1) fell to 0 at cycle 4" in out
