@@ -66,7 +66,8 @@ def heading(run: Run) -> list[str]:
     if run.summary is not None:
         s = run.summary
         outcome = "achieved" if s["achieved"] else "not achieved"
-        out.append(f"outcome: {outcome} after {s['cycles']} cycles, {s['collisions']} collisions")
+        crashes = f", {s['collisions']} collisions" if s.get("collisions") else ""
+        out.append(f"outcome: {outcome} after {s['cycles']} cycles{crashes}")
     return out
 
 

@@ -187,6 +187,9 @@ def test_rover_page_draws_the_world_to_scale_and_follows_the_scrubber(browser, p
     assert "motion plan (search)" in plan and "chosen: " + " ".join(search["chosen"]) in plan
     assert "AND (move-to R1 O4)" in plan and "[run]" in plan
     assert "set by" in browser.find_element(By.ID, "controls").text
+    kept = next(r for r in records if r["type"] == "plan" and r["mode"] == "kept" and r["cycle"] > search["cycle"])
+    browser.execute_script("window.pugViewer.setCycle(arguments[0])", kept["cycle"])
+    assert "kept from the search at cycle" in browser.find_element(By.ID, "plan").text
     if FIGURES:
         browser.save_screenshot(str(Path(FIGURES) / "viewer-rover.png"))
         shutil.copyfile(pages["rover"][2], Path(FIGURES) / "plot-avoid-obstacles.png")

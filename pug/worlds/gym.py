@@ -42,6 +42,8 @@ OBSERVATION, ACTION = "observation", "action"
 
 
 class GymWorld:
+    can_collide = False  # no geometry of its own: the console leaves the collisions row out
+
     def __init__(self, scenario, kb=None, *, env=None, seed: int | None = None) -> None:
         """env: an already built gymnasium.Env to drive instead of making ^env;
         seed: the first reset's seed instead of ^seed."""
