@@ -19,6 +19,7 @@ from pathlib import Path
 from pug.agent import Agent as _Agent
 from pug.agent import CycleRecord, RunResult
 from pug.errors import PugError, PugErrors, Span
+from pug.events import Bus
 from pug.memory import KnowledgeBase
 from pug.syntax import ast
 from pug.syntax.loader import Loader
@@ -54,7 +55,8 @@ class Agent:
               the goals, :max-cycles and :threshold; its :entities are not used.
     learn     learn skills and affordance concepts at retrieval failures (paper §4).
     max_cycles  overrides the scenario's :max-cycles.
-    trace     a text stream to write the CONTRACT §5 trace to (JSON lines).
+    trace     a text stream to write the CONTRACT §5 trace to (JSON lines), at
+              `trace_level` (cycles, plans or simulation, as pug run --trace-level).
     """
 
     def __init__(
@@ -66,6 +68,7 @@ class Agent:
         *,
         max_cycles: int | None = None,
         trace=None,
+        trace_level: str = "cycles",
     ) -> None:
         if not isinstance(kb, KnowledgeBase):
             raise PugError(None, f"pug.Agent needs a knowledge base from pug.load(...), not {type(kb).__name__}")
@@ -86,13 +89,17 @@ class Agent:
         if max_cycles is not None and (not isinstance(max_cycles, int) or max_cycles < 1):
             raise PugError(None, f"max_cycles must be a positive integer, not {max_cycles!r}")
         self._inner_world = inner
-        self._trace = Trace(trace)
+        self._bus = Bus()
+        if trace is not None:
+            Trace(trace, trace_level).subscribe(self._bus)
         self._learner = None
         if learn:
             from pug.learn import Learner  # sympy and the learner only when learning
 
-            self._learner = Learner(kb, scenario=self.scenario.name, trace=self._trace)
+            self._learner = Learner(kb, scenario=self.scenario.name, trace=self._bus)  # it publishes on the bus
         self._max_cycles = max_cycles
+        # for the trace header: the world, when it is the user's
+        self._options = {} if world is None else {"world": f"python:{type(world).__name__}"}
         self.episode = 1
         self._start()
 
@@ -102,9 +109,15 @@ class Agent:
             self.scenario,
             self._inner_world,
             learner=self._learner,
-            trace=self._trace,
             max_cycles=self._max_cycles,
+            bus=self._bus,
+            options=self._options,
         )
+
+    def subscribe(self, handler, kinds=None) -> None:
+        """Call handler(record) for each event of the run, as the trace has them
+        (CONTRACT §5: "cycle", "learned", "intention-started", ...); `kinds` picks some."""
+        self._bus.subscribe(handler, kinds)
 
     def reset(self) -> None:
         """Start a new episode: the world's reset(), then a fresh run from cycle 0 that

@@ -4,6 +4,8 @@
 from __future__ import annotations
 
 import inspect
+import io
+import json
 import random
 from pathlib import Path
 
@@ -186,3 +188,18 @@ def test_the_docs_show_this_example():
     text = DOCS.read_text(encoding="utf-8")
     assert DRONE_PUG in text
     assert inspect.getsource(Drone) in text
+
+
+def test_the_trace_is_the_one_pug_run_writes(pug_cli, tmp_path):
+    path = pug.bundled("scenarios/cart.pug")
+    stream = io.StringIO()
+    agent = pug.Agent(pug.load(path), trace=stream)
+    learned = []
+    agent.subscribe(learned.append, ["learned"])
+    agent.run()
+    assert pug_cli("run", path, "-q", "--trace", tmp_path / "t.jsonl").code == 0
+    ours = [json.loads(line) for line in stream.getvalue().splitlines()]
+    theirs = [json.loads(line) for line in (tmp_path / "t.jsonl").read_text(encoding="utf-8").splitlines()]
+    assert [r["type"] for r in ours] == [r["type"] for r in theirs]
+    assert ours[1:] == theirs[1:]  # the header differs only in the command's options
+    assert [r["name"] for r in learned] == ["affords-force-plus-to-cart-at", "force-plus-to-cart-at"]
