@@ -40,6 +40,16 @@ LEARNER_GAPS: dict[str, str] = {
 }
 
 
+# controls a correct run never sets, because they cannot help the goal: the heater
+# wired to the other room, the puck's own thruster (no process reads it)
+NEVER_SET: dict[str, list[tuple[str, str]]] = {
+    "heater-link": [("H1", "power")],
+    "heater-link-reordered": [("H1", "power")],
+    "puck": [("P1", "thrust")],
+    "puck-reordered": [("P1", "thrust")],
+}
+
+
 def _case_marks(name: str, *extra: str) -> list:
     reasons = [LEARNER_GAPS[name]] if name in LEARNER_GAPS else []
     reasons += extra
@@ -140,6 +150,17 @@ def test_learns_from_scratch_and_reaches_the_goal(domain, learned):
     assert _reached(outcome), (outcome.output, outcome.summary)
     assert outcome.summary["learned"]["skills"], "reached without learning anything"
     assert out.exists()
+
+
+@pytest.mark.parametrize("domain", [p for p in params() if p.values[0].stem in NEVER_SET])
+def test_only_the_entity_that_can_help_is_driven(domain, learned):
+    """Case 5: the learned skill drives the heater wired to the goal's room (the
+    puck's striker), never its twin of the same type."""
+    outcome, _ = learned(domain)
+    assert _reached(outcome), "learning did not reach the goal"
+    for ident, attr in NEVER_SET[domain.stem]:
+        used = [r["cycle"] for r in outcome.records if r["type"] == "cycle" and r["controls"].get(ident, {}).get(attr)]
+        assert not used, f"{ident} ^{attr} set on cycles {used[:5]}"
 
 
 @pytest.mark.parametrize("domain", params())
