@@ -50,6 +50,10 @@ NEVER_SET: dict[str, list[tuple[str, str]]] = {
 }
 
 
+# without -o, `pug learn` prints the run's story on stdout too (issue 9, case 9)
+STDOUT_GAP = "case 9: without -o the story is printed on stdout with the .pug text"
+
+
 def _case_marks(name: str, *extra: str) -> list:
     reasons = [LEARNER_GAPS[name]] if name in LEARNER_GAPS else []
     reasons += extra
@@ -68,6 +72,7 @@ def hand_skills(domain: Path) -> Path:
 class Outcome:
     code: int
     output: str
+    stdout: str
     records: list[dict]
 
     @property
@@ -82,7 +87,7 @@ def pug(*args, trace: Path | None = None) -> Outcome:
     argv = [str(a) for a in args] + (["--trace", str(trace)] if trace else [])
     result = CliRunner().invoke(main, argv, catch_exceptions=False)
     records = [json.loads(line) for line in trace.read_text().splitlines()] if trace and trace.exists() else []
-    return Outcome(result.exit_code, result.output, records)
+    return Outcome(result.exit_code, result.output, result.stdout, records)
 
 
 _LEARNED: dict[Path, tuple[Outcome, Path]] = {}
@@ -178,6 +183,19 @@ def test_a_reload_reaches_the_goal_without_learning(domain, learned, tmp_path):
     r = pug("run", domain, "--kb", out, "--no-learn", "-q", trace=tmp_path / "t.jsonl")
     assert _reached(r), (r.output, r.summary)
     assert not r.learned_events()
+
+
+@pytest.mark.parametrize("domain", params(STDOUT_GAP))
+def test_learned_knowledge_on_stdout_checks_where_it_is_saved(domain, tmp_path, monkeypatch):
+    """Case 9: without -o, stdout holds only .pug text (the story goes to stderr), and
+    its includes resolve from the current directory."""
+    monkeypatch.chdir(tmp_path)
+    r = pug("learn", domain)
+    assert r.code == 0, r.output
+    assert "(skill " in r.stdout
+    Path("saved.pug").write_text(r.stdout, encoding="utf-8")
+    checked = pug("check", "saved.pug")
+    assert checked.code == 0, checked.output
 
 
 # ---------------------------------------------------------------- incremental and order-free
