@@ -49,7 +49,8 @@ class Agent:
     kb        a knowledge base from `pug.load`. Learning adds to it, so a second agent
               built on the same kb starts with what the first one learned (load again
               for a fresh start).
-    scenario  a scenario's name in kb, or None when kb holds exactly one.
+    scenario  a scenario's name in kb, or None when kb holds exactly one (or a
+              scenario itself, such as a family's instance).
     world     an object implementing `pug.World`, or None for the scenario's own
               :world (rover2d, process). With a world of your own, the scenario gives
               the goals, :max-cycles and :threshold; its :entities are not used.
@@ -159,7 +160,9 @@ class Agent:
         return "\n\n".join(print_form(f) for f in self.kb.learned) + ("\n" if self.kb.learned else "")
 
 
-def _pick_scenario(kb: KnowledgeBase, name: str | None) -> ast.Scenario:
+def _pick_scenario(kb: KnowledgeBase, name: str | ast.Scenario | None) -> ast.Scenario:
+    if isinstance(name, ast.Scenario):
+        return name  # e.g. a family's instance (pug.gym.ScenarioEnv(family).scenario)
     if name is not None:
         if name in kb.scenarios:
             return kb.scenarios[name]

@@ -12,7 +12,8 @@
   attributes and control attributes to action elements. `env_world(kb, env)` builds
   that world around an env you built yourself (wrapped, or not registered).
 
-pug's worlds are deterministic, so an episode depends on nothing but its actions;
+pug's worlds are deterministic, so an episode depends on nothing but its actions (and,
+for a family, on the seed its instance is drawn from);
 `reset(seed=...)` seeds `np_random` as Gymnasium requires, and a `:world gym` scenario
 passes the seed on to the env it drives.
 """
@@ -47,8 +48,10 @@ def env_world(kb, env: gymnasium.Env, scenario: str | None = None, *, seed: int 
 class ScenarioEnv(gymnasium.Env):
     """A pug scenario as a Gymnasium environment.
 
-    path      a scenario file, or the name of a bundled one ("approach")
-    scenario  the scenario's name when the file holds several
+    path      a scenario file, or the name of a bundled one ("approach"); or a family
+              file: then each reset(seed) draws the family's instance for that seed
+              (as pug sweep's instance k), a new start every episode
+    scenario  the scenario's (or family's) name when the file holds several
     kb        extra knowledge files (e.g. for concepts the motives use)
     """
 
@@ -58,7 +61,12 @@ class ScenarioEnv(gymnasium.Env):
         super().__init__()
         self.path = _resolve(path)
         self.kb = load(self.path, *kb)
-        self.scenario = _pick_scenario(self.kb, scenario)
+        self.sampler = None  # a family's: each reset draws an instance
+        if not self.kb.scenarios and self.kb.families:
+            self.sampler = _family_sampler(self.kb, scenario)
+            self.scenario = self.sampler.instance(0)
+        else:
+            self.scenario = _pick_scenario(self.kb, scenario)
         if self.scenario.world not in WORLDS:
             raise PugError(
                 self.scenario.world_span or self.scenario.span,
@@ -98,7 +106,12 @@ class ScenarioEnv(gymnasium.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        if seed is not None and hasattr(self.world, "reseed"):
+        if self.sampler is not None:
+            # a family: the instance is a function of the seed (pug sweep's instance k)
+            draw = seed if seed is not None else int(self.np_random.integers(2**31))
+            self.scenario = self.sampler.instance(draw)
+            self.world = WORLDS[self.scenario.world](self.scenario, self.kb)
+        elif seed is not None and hasattr(self.world, "reseed"):
             self.world.reseed(seed)  # a gym world: the env it drives takes the seed
         self.world.reset()
         self.cycle = 0
@@ -145,6 +158,25 @@ class ScenarioEnv(gymnasium.Env):
             "goals": {g.text(): g.veracity(state) for g in self.goals},
             "collisions": self.collisions,
         }
+
+
+def _family_sampler(kb, name: str | None):
+    from pug.expr import FunctionLibrary
+    from pug.families import Sampler
+
+    if name is not None and name not in kb.families:
+        raise PugError(None, f"no family '{name}' in the loaded files; known: {', '.join(kb.families)}")
+    if name is None and len(kb.families) > 1:
+        raise PugError(None, f"the loaded files define several families ({', '.join(kb.families)}); name one")
+    family = kb.families[name] if name is not None else next(iter(kb.families.values()))
+    if family.repeats:
+        raise PugError(
+            family.span,
+            f"family {family.name} draws how many entities there are (:repeat), so its observations "
+            "would change size from one episode to the next; ScenarioEnv needs a fixed set",
+            source=kb.sources.get(family.span.file) if family.span else None,
+        )
+    return Sampler(family, FunctionLibrary(kb.functions))
 
 
 def _numeric(value) -> bool:

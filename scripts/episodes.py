@@ -13,7 +13,8 @@ of kb/pendulum-skills.pug.
     python scripts/episodes.py [--episodes N] [--seed S] [--only NAME ...]
 
 prints a Markdown table: for pug, the first episode that reached the goal (or "none in
-N"); on a seeded env (Pendulum-v1, whose start is random), over --starts fresh learners,
+N"); on an env whose start is drawn from the seed (Pendulum-v1; the approach family,
+whose every reset draws a new instance), over --starts fresh learners,
 each from its own seed; for the random policy, its first episode at the goal and how many
 of the N episodes got there. Everything is seeded: two runs print the same table.
 """
@@ -29,8 +30,17 @@ import numpy as np
 import pug
 import pug.gym
 
-VARIED = ("pendulum",)  # scenarios whose start depends on the seed (a Gymnasium env's reset)
-SCENARIOS = ("approach", "turn-and-approach", "avoid-obstacles", "cart", "door", "room", "pendulum")
+VARIED = ("pendulum", "families/approach")  # whose start depends on the seed: a new one each episode
+SCENARIOS = (
+    "approach",
+    "turn-and-approach",
+    "avoid-obstacles",
+    "cart",
+    "door",
+    "room",
+    "families/approach",
+    "pendulum",
+)
 
 
 class EnvWorld(pug.World):
@@ -69,7 +79,7 @@ def pug_episodes(name: str, episodes: int, seed: int, extra=(), learn=True) -> i
     """The first episode (from 1) in which pug reached the goal, learning from scratch
     and keeping what it learned between episodes; None if it did not in `episodes`."""
     env = pug.gym.ScenarioEnv(name, kb=extra)
-    agent = pug.Agent(env.kb, scenario=env.scenario.name, world=EnvWorld(env, seed), learn=learn)
+    agent = pug.Agent(env.kb, scenario=env.scenario, world=EnvWorld(env, seed), learn=learn)
     for episode in range(1, episodes + 1):
         if episode > 1:
             agent.reset()
@@ -127,6 +137,8 @@ def main() -> int:
             pug_cell = f"learning: {pug_cell}; hand-written skills: {over_starts(skills, args.episodes)}"
         rand = random_episodes(name, args.episodes, args.seed)
         label = "Pendulum-v1 (scenarios/pendulum.pug)" if name == "pendulum" else f"ScenarioEnv({name!r})"
+        if name in VARIED and name != "pendulum":
+            label += ", a new instance each episode"
         print(f"| {label} | {pug_cell} | {first(rand, args.episodes)} | {sum(rand)} / {len(rand)} |", flush=True)
         print(f"  ({name}: {time.process_time() - t0:.1f} cpu s)", file=sys.stderr)
     return 0

@@ -33,6 +33,20 @@ def test_every_bundled_scenario_passes_check_env(path):
     assert env.action_space.shape == (len(env.action_names),)
 
 
+def test_a_family_draws_a_new_start_each_episode():
+    env = pug.gym.ScenarioEnv(pug.bundled("scenarios/families/approach.pug"))
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*(infinity|normalized space).*")
+        check_env(env, skip_render_check=True)
+    names = env.observation_names
+    distance = names.index("O1.distance")
+    starts = [env.reset(seed=s)[0][distance] for s in (1, 2, 1)]
+    assert starts[0] == starts[2] != starts[1]  # the instance is a function of the seed
+    assert all(1.0 <= d <= 8.0 for d in starts)  # the family's :draw
+    with pytest.raises(pug.PugError, match="observations would change size"):
+        pug.gym.ScenarioEnv(pug.bundled("scenarios/families/obstacles.pug"))  # a :repeat
+
+
 def test_the_action_box_is_the_declared_controls_and_their_max():
     env = pug.gym.ScenarioEnv("approach")  # a bundled scenario by name
     assert env.action_names == ["R1.move-rate", "R1.turn-rate"]
