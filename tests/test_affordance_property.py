@@ -41,7 +41,9 @@ GAINED = 1e-12  # a rise smaller than this is rounding, not progress
 TINY = 1e-6  # an affordance this small cannot promise a rise that rounding would show
 
 # domains the learner solves whose learned skills break the promise
-PROPERTY_GAPS: dict[str, str] = {}
+PROPERTY_GAPS: dict[str, str] = {
+    "two-rooms": "case 5: the wall's ^between/^and links are lost, so both ends' terms are summed",
+}
 
 
 @dataclass
