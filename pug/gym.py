@@ -22,8 +22,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import gymnasium
 import numpy as np
+
+try:
+    import gymnasium
+except ImportError as exc:  # an optional extra: say how to get it
+    raise ImportError("pug.gym needs gymnasium: pip install 'pug[gym]'") from exc
 
 from pug.agent import DEFAULT_MAX_CYCLES, DEFAULT_THRESHOLD
 from pug.api import _pick_scenario, load

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 gymnasium = pytest.importorskip("gymnasium")
 
@@ -168,3 +170,31 @@ def test_mountain_car_is_beyond_one_step_affordances():
     assert result.learned_skills == ["force-plus-to-at-flag"]  # toward the flag, never away
     positions = [h["C1"]["position"] for h in agent.world.history]
     assert max(positions) < -0.3  # up the slope a little, then rolled back
+
+
+def test_make_arguments_and_reset_options_come_from_the_gym_entity(tmp_path):
+    text = pug.bundled("scenarios/pendulum.pug").read_text(encoding="utf-8")
+    include = str(pug.bundled("kb/pendulum.pug"))
+    path = tmp_path / "moon.pug"
+    path.write_text(text.replace('"../kb/pendulum.pug"', f'"{include}"').replace("^seed 0", "^seed 0 ^make-g 1.6"))
+    agent = pug.Agent(pug.load(path), learn=False)
+    env = agent.world.env.unwrapped
+    assert env.g == pytest.approx(1.6)  # ^make-g: gymnasium.make("Pendulum-v1", g=1.6)
+    theta, speed = env.state
+    assert abs(theta) <= 0.3 and abs(speed) <= 0.3  # ^x-init 0.3 ^y-init 0.3: reset options
+
+
+@settings(max_examples=25, deadline=None)
+@given(actions=st.lists(st.tuples(st.floats(-1e3, 1e3), st.floats(-1e3, 1e3)), min_size=1, max_size=20))
+def test_actions_are_clipped_to_the_declared_max(actions):
+    env = ENVS.setdefault("approach", pug.gym.ScenarioEnv("approach"))
+    env.reset(seed=0)
+    names = env.observation_names
+    for move, turn in actions:
+        obs, *_ = env.step(np.array([move, turn], dtype=np.float32))
+        assert env.observation_space.contains(obs)
+        assert obs[names.index("R1.move-rate")] == pytest.approx(float(np.clip(np.float32(move), -0.1, 0.1)))
+        assert obs[names.index("R1.turn-rate")] == pytest.approx(float(np.clip(np.float32(turn), -5.0, 5.0)))
+
+
+ENVS: dict = {}  # built once for the property test's examples

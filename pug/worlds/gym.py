@@ -93,7 +93,13 @@ class GymWorld:
         self.action_shape = box.shape
         self.action_low = np.asarray(box.low, dtype=np.float64).ravel()
         self.action_high = np.asarray(box.high, dtype=np.float64).ravel()
-        size = int(np.prod(self.env.observation_space.shape or (0,)))
+        space = self.env.observation_space
+        if not hasattr(space, "low"):
+            raise self._error(
+                f"the gym world reads Box (array) observations; this env's are {space} "
+                "(gymnasium.wrappers.FlattenObservation makes them one, then pass the env to pug.gym.env_world)"
+            )
+        size = int(np.prod(space.shape))
         for _n, attr, k in self.observed:
             if not 0 <= k < size:
                 raise self._error(f"^{attr} is (observation {k}), but the observation has {size} elements")
