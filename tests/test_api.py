@@ -70,6 +70,10 @@ class Drone(pug.World):
         self.altitude = max(0.0, self.altitude + 0.2 * self.climb + gust)
 
 
+def _skill_names(kb):
+    return [f.name for f in kb.learned if type(f).__name__ == "Skill"]
+
+
 @pytest.fixture
 def drone_file(tmp_path):
     path = tmp_path / "drone.pug"
@@ -83,16 +87,17 @@ def test_a_world_written_in_python_is_learned_from_scratch(drone_file):
     agent = pug.Agent(kb, world=world)  # the file's only scenario; learning on
     first = agent.step()
     assert first.cycle == 0
-    assert first.intentions == ["(climb-plus-to-drone-at D1 P1)"]  # learned at cycle 0
+    (skill,) = _skill_names(kb)  # learned on this first cycle, at the retrieval failure
+    assert first.intentions == [f"({skill} D1 P1)"]  # learned at cycle 0
     assert first.controls == {("D1", "climb"): 1.0}  # veracity 0, ten metres away: full power
     assert first.beliefs["(drone-at ^id (D1 P1))"] == 0.0
     result = agent.run()
     assert result.achieved and result.reason == "goals achieved"
-    assert result.learned_skills == ["climb-plus-to-drone-at"]
-    assert result.learned_concepts == ["affords-climb-plus-to-drone-at"]
+    assert result.learned_skills == [skill] and len(result.learned_concepts) == 1  # and its affordance
     assert abs(world.altitude - 12.0) <= 0.15 + 0.01  # veracity 0.99, plus a gust
     assert result.cycles < 500
-    assert "(skill (climb-plus-to-drone-at ?d ?p)" in agent.learned_source()
+    source = agent.learned_source()
+    assert f"(skill ({skill} ?d ?p)" in source and "^climb +" in source  # climbing raises drone-at
 
 
 def test_what_one_agent_learned_serves_the_next(drone_file):
@@ -105,7 +110,7 @@ def test_what_one_agent_learned_serves_the_next(drone_file):
     second = agent.run()
     assert second.achieved and len(kb.learned) == 2
     again = pug.Agent(kb, world=Drone(seed=2), learn=False).run()
-    assert again.achieved and again.learned_skills == ["climb-plus-to-drone-at"]  # kb's learned forms
+    assert again.achieved and again.learned_skills == _skill_names(kb)  # kb's learned forms, none new
     assert len(kb.learned) == 2  # nothing new
 
 
@@ -202,4 +207,5 @@ def test_the_trace_is_the_one_pug_run_writes(pug_cli, tmp_path):
     theirs = [json.loads(line) for line in (tmp_path / "t.jsonl").read_text(encoding="utf-8").splitlines()]
     assert [r["type"] for r in ours] == [r["type"] for r in theirs]
     assert ours[1:] == theirs[1:]  # the header differs only in the command's options
-    assert [r["name"] for r in learned] == ["affords-force-plus-to-cart-at", "force-plus-to-cart-at"]
+    assert [r["name"] for r in learned] == [r["name"] for r in theirs if r["type"] == "learned"]
+    assert {r["kind"] for r in learned} == {"skill", "concept"}

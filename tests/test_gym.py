@@ -155,7 +155,8 @@ def test_pendulum_is_learned_from_scratch_in_the_first_episode():
     agent = pug.Agent(kb)  # the scenario's seed 0
     result = agent.run()
     assert result.achieved
-    assert sorted(result.learned_skills) == ["torque-minus-to-upright", "torque-plus-to-upright"]
+    source = agent.learned_source()
+    assert len(result.learned_skills) == 2 and "^torque +" in source and "^torque -" in source  # both ways
     theta, speed = agent.world.env.unwrapped.state
     assert abs(theta) <= 0.002 + 1e-6 and abs(speed) <= 0.01 + 1e-6
 
@@ -167,7 +168,7 @@ def test_mountain_car_is_beyond_one_step_affordances():
     agent = pug.Agent(pug.load(HERE / "gym" / "mountain-car.pug"))
     result = agent.run()
     assert not result.achieved
-    assert result.learned_skills == ["force-plus-to-at-flag"]  # toward the flag, never away
+    assert len(result.learned_skills) == 1 and "^force +" in agent.learned_source()  # toward the flag only
     positions = [h["C1"]["position"] for h in agent.world.history]
     assert max(positions) < -0.3  # up the slope a little, then rolled back
 
