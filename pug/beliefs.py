@@ -325,7 +325,7 @@ def concept_order(kb: KnowledgeBase) -> list[ast.Concept]:
     return order
 
 
-LAYERS_KEPT = 16  # specialised layouts kept per knowledge base (a world may alternate)
+LAYERS_KEPT = 64  # specialised layers kept per kb (layouts a world alternates, simulation's subsets)
 
 
 class Inference:
@@ -350,18 +350,21 @@ class Inference:
             slot.attr for p in kb.processes.values() for c in p.changes for slot in c.slots if slot.attr != "id"
         }
         self._layers: dict[tuple, Layer] = {}
-        self._last: Layer | None = None
+        self._last: dict[frozenset[str] | None, Layer] = {}  # the last layer used, per subset
+        self._closures: dict[frozenset[str], frozenset[str]] = {}
+        self._utilities: dict = {}  # motive -> compiled utility function, shared by layers
         self.layers_built = 0
 
     # ------------------------------------------------------------ specialised
-    def infer(self, percepts: Percepts, only: set[str] | None = None) -> BeliefState:
-        """Beliefs from percepts; with `only`, just those concepts (and what they need)."""
+    def infer(self, percepts: Percepts, only: frozenset[str] | None = None) -> BeliefState:
+        """Beliefs from percepts; with `only`, just those concepts and what they need
+        (mental simulation infers only what its judgement reads)."""
         if only is not None:
-            return self.infer_reference(percepts, only)
-        layer = self._last
+            only = self._closed(only)
+        layer = self._last.get(only)
         beliefs = self._run(layer, percepts) if layer is not None else None
         if beliefs is None:
-            layer = self.layer_for(percepts)
+            layer = self.layer_for(percepts, only)
             beliefs = self._run(layer, percepts)
             if beliefs is None:
                 raise GeneratedCodeError("specialised code rejects the layout it was built for")
@@ -369,7 +372,13 @@ class Inference:
 
     @property
     def last_layer(self) -> Layer | None:
-        return self._last
+        return self._last.get(None)
+
+    def _closed(self, only: frozenset[str]) -> frozenset[str]:
+        closed = self._closures.get(only)
+        if closed is None:
+            closed = self._closures[only] = frozenset(self.needed_for(set(only)))
+        return closed
 
     def _run(self, layer: Layer, percepts: Percepts):
         try:
@@ -380,30 +389,38 @@ class Inference:
             self.infer_reference(percepts)
             raise GeneratedCodeError(f"specialised inference failed where the reference did not: {exc!r}") from exc
 
-    def layer_for(self, percepts: Percepts) -> Layer:
-        """The specialised code for this layout of percepts, built when first needed."""
-        key = self._layout_key(percepts)
+    def layer_for(self, percepts: Percepts, only: frozenset[str] | None = None) -> Layer:
+        """The specialised code for this layout of percepts (and, with `only`, this
+        closed set of concepts), built when first needed."""
+        key = (only, self._layout_key(percepts))
         layer = self._layers.get(key)
         if layer is None:
-            if self._last is not None:
-                self._promote(self._last.percepts, percepts)
-                key = self._layout_key(percepts)
-            processes = list(self.kb.processes.values())
+            last = next(iter(self._last.values()), None)
+            if last is not None:
+                self._promote(last.percepts, percepts)
+                key = (only, self._layout_key(percepts))
+            concepts = [c.concept for c in self.concepts if only is None or c.name in only]
+            motives = [m for m in self.kb.motives if only is None or m.head.type in only]
+            # a subset shares the full layer's process code for this layout
+            full = self._layers.get((None, key[1])) if only is not None else None
             layer = Layer(
-                [c.concept for c in self.concepts],
-                list(self.kb.motives),
-                processes,
+                concepts,
+                motives,
                 self.library,
                 percepts,
                 self.dynamic,
                 Belief,
+                set(self.kb.concepts),
+                utilities=self._utilities,
+                processes=list(self.kb.processes.values()),
+                predict=full,
             )
             layer.owner = self
             self.layers_built += 1
             if len(self._layers) >= LAYERS_KEPT:
                 self._layers.pop(next(iter(self._layers)))
             self._layers[key] = layer
-        self._last = layer
+        self._last[only] = layer
         return layer
 
     def _layout_key(self, percepts: Percepts) -> tuple:

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 
 from pug.errors import PugError
 from pug.syntax import ast
@@ -117,17 +116,30 @@ class RuntimeFault(PugError):
     """A fault inside a user's expression at run time (e.g. division by zero)."""
 
 
-@dataclass(frozen=True, slots=True)
 class Compiled:
-    """A compiled expression: call with a mapping of variable names to values."""
+    """A compiled expression: call with a mapping of variable names to values. The
+    Python function is generated on the first call (many expressions, e.g. those of
+    the reference matcher, are never evaluated in a run; generating them all each time
+    the kb is recompiled after learning was a good part of a short run)."""
 
-    fn: Callable[[Mapping], object]
-    expr: ast.Expr
-    library: FunctionLibrary
+    __slots__ = ("expr", "library", "_fn")
+
+    def __init__(self, expr: ast.Expr, library: FunctionLibrary) -> None:
+        self.expr = expr
+        self.library = library
+        self._fn: Callable[[Mapping], object] | None = None
+
+    @property
+    def fn(self) -> Callable[[Mapping], object]:
+        if self._fn is None:
+            gen = _Gen(self.library)
+            body = gen.gen(self.expr)
+            self._fn = _build(f"def _f(_e):\n    return {body}\n", gen.consts)
+        return self._fn
 
     def __call__(self, env: Mapping) -> object:
         try:
-            value = self.fn(env)
+            value = (self._fn or self.fn)(env)
         except _FAULTS:
             # rerun the reference walker, which raises with the exact position
             evaluate(self.expr, env, self.library)
@@ -316,10 +328,7 @@ def _build(source: str, consts: dict[str, object], name: str = "_f") -> Callable
 
 
 def compile_expr(expr: ast.Expr, library: FunctionLibrary) -> Compiled:
-    gen = _Gen(library)
-    body = gen.gen(expr)
-    fn = _build(f"def _f(_e):\n    return {body}\n", gen.consts)
-    return Compiled(fn, expr, library)
+    return Compiled(expr, library)
 
 
 def _compile_function(form: ast.Function, library: FunctionLibrary) -> Callable:

@@ -520,8 +520,23 @@ class Layer:
 
     __slots__ = ("infer", "predict", "infer_source", "predict_source", "percepts", "dynamic", "owner")
 
-    def __init__(self, concepts, motives, processes, library, percepts, dynamic: frozenset, belief_cls) -> None:
-        names = {c.name for c in concepts}
+    def __init__(
+        self,
+        concepts,
+        motives,
+        library,
+        percepts,
+        dynamic: frozenset,
+        belief_cls,
+        names: set[str],
+        *,
+        utilities: dict,
+        processes=None,
+        predict=None,
+    ) -> None:
+        """`utilities`: motive -> its compiled function (compile_motive), shared by the
+        layers of one kb; `predict`: another layer's process code for this layout, or
+        None to compile `processes` here."""
         self.percepts = percepts
         self.dynamic = dynamic
         self.owner: object = None  # the Inference that built it
@@ -532,26 +547,29 @@ class Layer:
         for concept in concepts:
             table = jc.tables[concept.name]
             jc.structure(concept, lambda ver, c=concept, t=table: jc.head(c, ver, t))
-        utilities = {}
+        fns = {}
         closing = ["B = {" + ", ".join(f"{jc.const(n)}: {t}" for n, t in jc.tables.items()) + "}"]
         for k, motive in enumerate(motives):
-            fn = f"_m{k}"
-            utilities[fn] = compile_motive(motive, library, names)
             table = jc.tables.get(motive.head.type)
             if table is None:
                 continue
+            fn = f"_m{k}"
+            if motive not in utilities:
+                utilities[motive] = compile_motive(motive, library, names)
+            fns[fn] = utilities[motive]
             closing += [
                 f"G{k} = [(hb, {fn}(P, B, hb)) for hb in {table}.values() if hb.veracity > 0.0]",
                 f"for hb, u in G{k}:",
                 "    if u is not None: hb.utility += u",
             ]
         closing.append("return B")
-        self.infer, self.infer_source = jc.function(
-            "_infer", "P", opening, closing, {"_Belief": belief_cls, **utilities}
-        )
+        self.infer, self.infer_source = jc.function("_infer", "P", opening, closing, {"_Belief": belief_cls, **fns})
+        if predict is not None:
+            self.predict, self.predict_source = predict.predict, predict.predict_source
+            return
         # processes: increments from every match (the first condition match of each)
         pc = LayerCompiler(library, names, percepts, dynamic)
-        pc.tables = {c.name: f"B.get({pc.const(c.name)})" for c in concepts}
+        pc.tables = {n: f"B.get({pc.const(n)})" for n in names}
         for process in processes:
             pc.first_only = bool(process.conditions)
             pc.structure(process, lambda _ver, p=process: _process_body(pc, p))

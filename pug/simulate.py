@@ -15,8 +15,11 @@ from dataclasses import dataclass, field
 
 from pug.beliefs import Belief, BeliefState
 from pug.state import Goal, Intention, StateProcessor, apply_increments, with_controls
+from pug.syntax import ast
 
 DEFAULT_HORIZON = 40
+REUSE_TOLERANCE = 1e-6  # a state this close to the one predicted counts as predicted
+RECENT_KEPT = 64  # trajectories kept for reuse (one per intention set rolled out)
 
 
 @dataclass
@@ -43,15 +46,39 @@ class Simulator:
         # the tables motives can value, in the order beliefs are kept (concept order)
         heads = {m.head.type for m in processor.kb.motives}
         self.valued = [c.name for c in self.inference.concepts if c.name in heads]
+        # concepts every simulated state needs: what motives value and test, what
+        # processes test; each intention set adds its skills' conditions and targets
+        kb = processor.kb
+        self._always = heads | {_type(c) for m in kb.motives for c in m.conditions}
+        self._always |= {_type(c) for p in kb.processes.values() for c in p.conditions}
+        self._needs: dict[tuple, frozenset[str]] = {}
+        self._recent: dict[tuple, Trajectory] = {}  # the last trajectory of each intention set
+        self.reused = 0  # rollouts that reused the last one, shifted by a step
 
-    def step(self, state: BeliefState, intentions: Sequence[Intention]) -> BeliefState:
-        """The predicted next belief state under these intentions."""
+    def needs(self, intentions: Sequence[Intention], goals: Sequence[Goal] = ()) -> frozenset[str]:
+        """The concepts a rollout of these intentions reads: the motives' and processes'
+        (above), the goals', and each intention's conditions and target."""
+        key = (tuple(intentions), tuple(goals))
+        out = self._needs.get(key)
+        if out is None:
+            names = set(self._always) | {g.predicate for g in goals}
+            for i in intentions:
+                skill = self.processor.skills[i.skill].skill
+                names |= {_type(c) for c in skill.conditions} | {i.target.predicate}
+            out = self._needs[key] = frozenset(n for n in names if n in self.processor.kb.concepts)
+        return out
+
+    def step(
+        self, state: BeliefState, intentions: Sequence[Intention], needs: frozenset[str] | None = None
+    ) -> BeliefState:
+        """The predicted next belief state under these intentions (with `needs`, only
+        those concepts are inferred)."""
         active = [i for i in intentions if self.processor.skills[i.skill].affordance(i, state) > 0.0]
         controls = self.processor.controls(active, state)
         percepts = with_controls(state.percepts, controls, self.control_attrs)
         increments = self.processor.predict(BeliefState(percepts, state.beliefs, state.layer))
         self.states_simulated += 1
-        return self.inference.infer(apply_increments(percepts, increments))
+        return self.inference.infer(apply_increments(percepts, increments), needs)
 
     def rollout(
         self,
@@ -61,13 +88,39 @@ class Simulator:
         threshold: float = 1.0,
         horizon: int | None = None,
     ) -> Trajectory:
-        states = []
+        """Simulate these intentions from `state` for the horizon (or until the goals
+        are achieved). When the same intentions were rolled out last time from a state
+        whose first predicted successor is, to REUSE_TOLERANCE, this `state` (the world
+        did what the model said), that trajectory is shifted by one step and only its
+        new last state is simulated: planning does not repeat itself while the robot
+        follows its own predictions."""
+        h = horizon or self.horizon
+        key = (tuple(intentions), tuple(goals), threshold, h)
+        needs = self.needs(intentions, goals)
+        achieved = (lambda s: all(g.veracity(s) >= threshold for g in goals)) if goals else (lambda s: False)
+        states: list[BeliefState] = []
+        last = self._recent.pop(key, None)
+        if last is not None and last.states and self._same(state, last.states[0]):
+            self.reused += 1
+            for s in last.states[1:]:
+                states.append(s)
+                if achieved(s):
+                    break
+        current = states[-1] if states else state
+        while len(states) < h and not (states and achieved(states[-1])):
+            current = self.step(current, intentions, needs)
+            states.append(current)
+        trajectory = self._judge(states, goals, threshold, h)
+        self._recent[key] = trajectory
+        if len(self._recent) > RECENT_KEPT:
+            self._recent.pop(next(iter(self._recent)))
+        return trajectory
+
+    def _judge(self, states: list[BeliefState], goals, threshold: float, h: int) -> Trajectory:
+        """Sum the utilities along the states; an achieving state holds to the horizon."""
         utility = 0.0
         negatives: list[tuple[int, Belief]] = []
-        current = state
-        for t in range(horizon or self.horizon):
-            current = self.step(current, intentions)
-            states.append(current)
+        for t, current in enumerate(states):
             beliefs = current.beliefs
             now = 0.0
             for name in self.valued:
@@ -79,7 +132,36 @@ class Simulator:
                             negatives.append((t, b))
             if goals and all(g.veracity(current) >= threshold for g in goals):
                 # achieved: the rest of the horizon would hold the same value
-                remaining = (horizon or self.horizon) - t - 1
-                utility += remaining * now
+                utility += (h - t - 1) * now
                 break
         return Trajectory(states, utility, negatives)
+
+    def _same(self, a: BeliefState, b: BeliefState) -> bool:
+        """The same entities with every dynamic attribute within REUSE_TOLERANCE."""
+        dynamic = self.inference.dynamic
+        pa, pb = a.percepts, b.percepts
+        if pa.keys() != pb.keys():
+            return False
+        for etype, rows in pa.items():
+            other = pb[etype]
+            if len(rows) != len(other):
+                return False
+            for ra, rb in zip(rows, other, strict=True):
+                if ra is rb:
+                    continue
+                if ra.keys() != rb.keys():
+                    return False
+                for attr, va in ra.items():
+                    vb = rb[attr]
+                    if va is vb:
+                        continue
+                    if attr in dynamic and va.__class__ is float and vb.__class__ is float:
+                        if abs(va - vb) > REUSE_TOLERANCE:
+                            return False
+                    elif va != vb:
+                        return False
+        return True
+
+
+def _type(condition: ast.Condition) -> str:
+    return condition.pattern.type if isinstance(condition, ast.Not) else condition.type

@@ -1,0 +1,45 @@
+"""Planning that does not repeat itself: a rollout from the state its last rollout
+predicted reuses that trajectory, shifted by a step, and equals a fresh one."""
+
+from __future__ import annotations
+
+from pug.session import bundled, make_session
+from pug.simulate import Simulator
+
+
+def _planning_state():
+    """The obstacle demo with the hand skills, a few cycles in: what the planner runs."""
+    session = make_session(bundled("scenarios/avoid-obstacles.pug"), [bundled("kb/rover-skills.pug")], learn=False)
+    agent = session.agent
+    for _ in range(5):
+        agent.step()
+    state = agent.inference.infer(agent.world.perceive())
+    trees = agent.task.plan(agent.goals, state, agent.threshold)
+    intentions = [i for t in trees for i in t.executing()]
+    return agent, state, intentions, [t.goal for t in trees]
+
+
+def _summary(t):
+    return t.utility, [(s, b.key, b.utility) for s, b in t.negatives], [s.percepts for s in t.states]
+
+
+def test_a_rollout_from_the_predicted_state_reuses_the_last_and_equals_a_fresh_one():
+    agent, state, intentions, goals = _planning_state()
+    sim = Simulator(agent.processor)
+    first = sim.rollout(state, intentions, goals, agent.threshold)
+    simulated = sim.states_simulated
+    again = sim.rollout(first.states[0], intentions, goals, agent.threshold)
+    assert sim.reused == 1
+    assert sim.states_simulated - simulated == 1  # only the new last state
+    fresh = Simulator(agent.processor).rollout(first.states[0], intentions, goals, agent.threshold)
+    assert _summary(again) == _summary(fresh)
+
+
+def test_a_state_off_the_prediction_is_simulated_afresh():
+    agent, state, intentions, goals = _planning_state()
+    sim = Simulator(agent.processor)
+    first = sim.rollout(state, intentions, goals, agent.threshold)
+    moved = {t: [dict(r) for r in rows] for t, rows in first.states[0].percepts.items()}
+    moved["object"][0]["distance"] += 1e-3  # the world did not do what the model said
+    sim.rollout(agent.inference.infer(moved), intentions, goals, agent.threshold)
+    assert sim.reused == 0
