@@ -93,11 +93,7 @@ class Agent:
         self._bus = Bus()
         if trace is not None:
             Trace(trace, trace_level).subscribe(self._bus)
-        self._learner = None
-        if learn:
-            from pug.learn import Learner  # sympy and the learner only when learning
-
-            self._learner = Learner(kb, scenario=self.scenario.name, trace=self._bus)  # it publishes on the bus
+        self._learn = learn
         self._max_cycles = max_cycles
         # for the trace header: the world, when it is the user's
         self._options = {} if world is None else {"world": f"python:{type(world).__name__}"}
@@ -105,11 +101,18 @@ class Agent:
         self._start()
 
     def _start(self) -> None:
+        """A run from cycle 0. Each episode has its own learner (what it remembers of
+        failed attempts is by cycle number); what was learned stays in kb."""
+        learner = None
+        if self._learn:
+            from pug.learn import Learner  # sympy and the learner only when learning
+
+            learner = Learner(self.kb, scenario=self.scenario.name, trace=self._bus)  # it publishes on the bus
         self._agent = _Agent(
             self.kb,
             self.scenario,
             self._inner_world,
-            learner=self._learner,
+            learner=learner,
             max_cycles=self._max_cycles,
             bus=self._bus,
             options=self._options,
