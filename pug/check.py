@@ -108,7 +108,9 @@ def _ordered(errors: list[PugError], files: list[str]) -> list[PugError]:
 
 
 def _plural(n: int, word: str) -> str:
-    return f"{n} {word}" if n == 1 else f"{n} {word}s"
+    if n == 1:
+        return f"{n} {word}"
+    return f"{n} {word[:-1]}ies" if word.endswith("y") else f"{n} {word}s"
 
 
 def _sccs(graph: dict[str, list[str]]) -> list[list[str]]:
@@ -567,10 +569,12 @@ class Checker:
                         self.error(item.span, f"goal names '{item.name}', which no entity in :entities has{hint}")
         if world is None or len(self.errors) > count:
             return
+        warned = len(self.warnings)
         if not self.world_entities(s, world) or world.percepts is None:
             return  # one mistake, one error: no goal is judged against entities already wrong
         first = world.percepts(s, self.kb)
-        self._first_state.append((s, world, first))
+        if len(self.warnings) == warned:  # entities warned of say nothing sure of what processes change
+            self._first_state.append((s, world, first))
         for goal in s.goals:
             if isinstance(goal, ast.Pattern) and goal.type in self.concepts:
                 ids = [_constant(i) for i in _id_items(goal.get("id"))]
@@ -609,8 +613,8 @@ class Checker:
                     hint = f" (did you mean ^{near}?)" if near else ""
                     self.error(
                         slot.span,
-                        f"unknown attribute ^{slot.attr} of a {entity.type} in {world.name}{hint}; "
-                        f"a {entity.type} takes {', '.join('^' + a for a in allowed)}",
+                        f"unknown attribute ^{slot.attr} of {_a(entity.type)} in {world.name}{hint}; "
+                        f"{_a(entity.type)} takes {', '.join('^' + a for a in allowed)}",
                     )
                     continue
                 problem = attr.problem(_constant(slot.value))
@@ -621,7 +625,7 @@ class Checker:
             if missing:
                 self.error(
                     entity.span,
-                    f"{label} has no {_and(['^' + m for m in missing])}: a {entity.type} in {world.name} "
+                    f"{label} has no {_and(['^' + m for m in missing])}: {_a(entity.type)} in {world.name} "
                     f"needs {_and(['^' + r for r in etype.required])}",
                 )
         return len(self.errors) == count
@@ -640,7 +644,7 @@ class Checker:
                 if slot.attr != "id" and slot.attr not in attrs:
                     near = closest(slot.attr, attrs)
                     hint = f" (did you mean ^{near}?)" if near else ""
-                    self.warn(slot.span, f"no knowledge uses ^{slot.attr} of a {entity.type}{hint}")
+                    self.warn(slot.span, f"no knowledge uses ^{slot.attr} of {_a(entity.type)}{hint}")
 
     def why_no_belief(self, name: str, ids: list, state: dict, world: WorldInfo, seen: frozenset) -> str | None:
         """Why concept `name` can have no instance about entities `ids` in `state` (the
@@ -651,7 +655,7 @@ class Checker:
             return None
         heads = _id_items(concept.head.get("id"))
         if len(heads) != len(ids):
-            return f"it names {len(ids)} entities, but {name}'s head has {len(heads)} in its ^id"
+            return f"it names {_plural(len(ids), 'entity')}, but {name}'s head has {len(heads)} in its ^id"
         env: dict[str, object] = {}
         for h, value in zip(heads, ids, strict=True):
             if isinstance(h, ast.Var):
@@ -687,10 +691,10 @@ class Checker:
             if not rows:
                 other = next((t for t, rs in state.items() for r in rs if r.get("id") == wanted), None)
                 if other is not None:
-                    return f"needs {wanted} to be a {pattern.type}, but {wanted} is a {other}"
-                return f"needs a {pattern.type} {wanted}, and there is none"
+                    return f"needs {wanted} to be {_a(pattern.type)}, but {wanted} is {_a(other)}"
+                return f"needs {_a(pattern.type)} {wanted}, and there is none"
         if not rows:
-            return f"needs a {pattern.type}, and the scenario has none"
+            return f"needs {_a(pattern.type)}, and the scenario has none"
         reasons = [_mismatch(pattern, row, world) for row in rows]
         if all(reasons):
             return f"matches no {pattern.type}: {rows[0].get('id')} {reasons[0]}"
@@ -720,7 +724,7 @@ class Checker:
                         hint = f" (did you mean ^{near}?)" if near else ""
                         self.warn(
                             slot.span,
-                            f"process '{process.name}' changes ^{slot.attr} of a {change.type}, "
+                            f"process '{process.name}' changes ^{slot.attr} of {_a(change.type)}, "
                             f"but no {change.type} in the scenarios loaded has it{hint}",
                         )
 
@@ -852,6 +856,10 @@ def _show_value(v: ast.Value) -> str:
     if isinstance(v, (ast.Num, ast.Sym, ast.Str)):
         return _show(v)
     return "(...)"
+
+
+def _a(noun: str) -> str:
+    return ("an " if noun[:1] in "aeiou" else "a ") + noun
 
 
 def _and(words: list[str]) -> str:

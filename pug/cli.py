@@ -55,6 +55,14 @@ def _run_options(fn):
         click.option("--kb", "kb_paths", multiple=True, type=click.Path(), help="Extra knowledge (repeatable)."),
         click.option("--no-learn", is_flag=True, help="Do not learn; a missing skill is a retrieval failure only."),
         click.option("--max-cycles", type=click.IntRange(min=1), help="Stop after N cycles."),
+        click.option(
+            "--scenario",
+            "scenario_name",
+            metavar="NAME",
+            expose_value=False,  # read by _execute from the context, like --trace-level
+            callback=lambda ctx, _param, value: ctx.meta.__setitem__("pug.scenario", value),
+            help="The scenario to run, when the file holds several.",
+        ),
         click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors."),
         click.option(
             "-v", "--verbose", count=True, help="-v: intentions and controls each cycle; -vv: also beliefs and plans."
@@ -74,11 +82,40 @@ def _run_options(fn):
     return fn
 
 
+BUNDLED = (("knowledge bases", "kb", ""), ("scenarios", "scenarios", ""), ("families", "scenarios", "families"))
+
+
+def _bundled_names(folder: str, sub: str = "") -> list[str]:
+    from pug.resources import bundled
+
+    root = bundled(f"{folder}/{sub}" if sub else folder)
+    return sorted(p.stem for p in root.glob("*.pug"))
+
+
+def resolve(name: str, folder: str, sub: str = "") -> str:
+    """A path as given, or the name of a bundled file (`pug run approach`)."""
+    from pug.errors import did_you_mean
+    from pug.resources import bundled
+
+    if Path(name).exists() or "/" in name or "\\" in name or name.endswith(".pug"):
+        return name  # a path: a missing one is reported by the loader, at FILE:1:1
+    found = bundled(f"{folder}/{sub}/{name}.pug" if sub else f"{folder}/{name}.pug")
+    if found.is_file():
+        return str(found)
+    names = _bundled_names(folder, sub)
+    what = "family" if sub == "families" else "scenario"
+    raise PugError(
+        None,
+        f"'{name}' is neither a file nor a bundled {what} (bundled: {', '.join(names)}){did_you_mean(name, names)}",
+    )
+
+
 def _execute(scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, quiet, verbose):
     from pug.report import Reporter
     from pug.session import DEFAULT_SCENARIO, bundled, make_session
 
-    path = scenario if scenario is not None else str(bundled("scenarios/" + DEFAULT_SCENARIO))
+    path = resolve(scenario, "scenarios") if scenario is not None else str(bundled("scenarios/" + DEFAULT_SCENARIO))
+    scenario_name = click.get_current_context().meta.get("pug.scenario")
     if plot_path:
         from pug.plot import check_plot_path
 
@@ -100,7 +137,9 @@ def _execute(scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, qu
     try:
         if trace is not None:
             trace.subscribe(bus)
-        session = make_session(path, kb_paths, learn=not no_learn, max_cycles=max_cycles, bus=bus)
+        session = make_session(
+            path, kb_paths, learn=not no_learn, max_cycles=max_cycles, bus=bus, scenario_name=scenario_name
+        )
         result = session.agent.run()
     finally:
         if trace is not None:
@@ -118,7 +157,13 @@ def _execute(scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, qu
 @_run_options
 @user_errors
 def run(scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, quiet, verbose) -> None:
-    """Run SCENARIO (default: the bundled obstacle demo, paper §5.4)."""
+    """Run SCENARIO: a .pug file or the name of a bundled scenario (`pug list`);
+    default: the bundled obstacle demo, paper §5.4.
+
+    \b
+    Exit status: 0 every goal achieved; 1 not achieved (cycle limit, fuel, stuck);
+    2 bad input or usage.
+    """
     _session, result = _execute(scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, quiet, verbose)
     sys.exit(EXIT_OK if result.achieved else EXIT_NOT_ACHIEVED)
 
@@ -130,12 +175,23 @@ def run(scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, quiet, 
 @_run_options
 @user_errors
 def learn(scenario, output, force, kb_paths, trace_path, plot_path, no_learn, max_cycles, quiet, verbose) -> None:
-    """Run SCENARIO with learning on; print or write everything learned as .pug."""
+    """Run SCENARIO (a .pug file or a bundled scenario's name) with learning on; print
+    everything learned as .pug, or write it to OUTPUT.
+
+    \b
+    Exit status: 0 every goal achieved; 1 not achieved (cycle limit, fuel, stuck);
+    2 bad input or usage.
+    """
     from pug.learn import learned_source, write_learned
 
+    if no_learn:
+        raise click.UsageError("pug learn always learns; to run without learning, use pug run --no-learn")
     session, result = _execute(scenario, kb_paths, trace_path, plot_path, False, max_cycles, quiet, verbose)
     if output:
         write_learned(session, Path(output), force=force)
+        skills = sum(1 for f in session.kb.learned if type(f).__name__ == "Skill")
+        concepts = len(session.kb.learned) - skills
+        click.echo(f"wrote {_count(skills, 'skill')} and {_count(concepts, 'concept')} to {output}")
     else:
         click.echo(learned_source(session, None), nl=False)
     sys.exit(EXIT_OK if result.achieved else EXIT_NOT_ACHIEVED)
@@ -145,15 +201,29 @@ def learn(scenario, output, force, kb_paths, trace_path, plot_path, no_learn, ma
 @click.argument("files", nargs=-1, required=True, type=click.Path())
 @user_errors
 def check(files) -> None:
-    """Parse and validate FILES, reporting every error found."""
+    """Parse and validate FILES (with their includes), reporting every error found.
+
+    \b
+    Exit status: 0 no errors (warnings leave it 0), 2 errors.
+    """
     from pug.check import check_files
 
-    errors, sources = check_files(files)
+    warnings: list[PugError] = []
+    errors, sources = check_files(files, warnings)
+    found = sorted(errors + warnings, key=lambda e: (e.span.file, e.span.line, e.span.column) if e.span else ("", 0, 0))
+    if found:
+        click.echo(PugErrors(found).render(sources), err=True)
+    counts = [_count(len(errors), "error")] if errors else []
+    counts += [_count(len(warnings), "warning")] if warnings else []
     if errors:
-        click.echo(PugErrors(errors).render(sources), err=True)
-        n = len(errors)
-        click.echo(f"{n} error{'s' if n != 1 else ''}", err=True)
+        click.echo(", ".join(counts), err=True)
         sys.exit(EXIT_USAGE)
+    what = _count(len(files), "file")
+    click.echo(f"checked {what}: no errors" + (f", {counts[0]}" if counts else ""))
+
+
+def _count(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
 
 
 @main.command()
@@ -161,13 +231,30 @@ def check(files) -> None:
 @click.option("--check", "check_only", is_flag=True, help="Report files that would change; write nothing.")
 @user_errors
 def fmt(files, check_only) -> None:
-    """Rewrite FILES in canonical layout."""
+    """Rewrite FILES in canonical layout (--check: show the changes, write nothing).
+
+    \b
+    Exit status: 0 nothing to change (or rewritten); 1 with --check, some file would
+    change; 2 errors (a file that does not read is left alone).
+    """
+    import difflib
+
     from pug.fmt import format_files
 
-    changed = format_files(files, check_only=check_only)
+    diffs: dict[str, tuple[str, str]] = {}
+    changed = format_files(files, check_only=check_only, changes=diffs)
+    if check_only:
+        for name in changed:
+            old, new = diffs[name]
+            click.echo("".join(difflib.unified_diff(old.splitlines(True), new.splitlines(True), name, name)), nl=False)
+            click.echo(f"would reformat {name}", err=True)
+    else:
+        for name in changed:
+            click.echo(f"reformatted {name}")
+    unchanged = len(files) - len(changed)
+    if unchanged:
+        click.echo(f"{_count(unchanged, 'file')} already formatted", err=check_only and bool(changed))
     if check_only and changed:
-        for f in changed:
-            click.echo(f"would reformat {f}", err=True)
         sys.exit(EXIT_NOT_ACHIEVED)
 
 
@@ -184,8 +271,16 @@ def fmt(files, check_only) -> None:
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
 @user_errors
 def sweep(family, count, seed, workers, scheduler, output, kb_paths, no_learn, max_cycles, quiet) -> None:
-    """Run N instances of FAMILY, each learning from scratch, and report the outcomes."""
+    """Run N instances of FAMILY (a .pug file or a bundled family's name), each learning
+    from scratch, and report the outcomes.
+
+    \b
+    Exit status: 0 every instance achieved its goals without collisions; 1 some did not;
+    2 bad input or usage.
+    """
     import os
+
+    family = resolve(family, "scenarios", "families")
 
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
@@ -232,6 +327,36 @@ def sweep(family, count, seed, workers, scheduler, output, kb_paths, no_learn, m
             table.add_row("failing instances", f"{len(written)} in {Path(output) / 'failures'}" if written else "none")
         console.print(table)
     sys.exit(EXIT_OK if stats["achieved"] == stats["instances"] and not stats["with_collisions"] else EXIT_NOT_ACHIEVED)
+
+
+@main.command(name="list")
+def list_bundled() -> None:
+    """The bundled knowledge bases, scenarios and families; a scenario's name runs it
+    (`pug run approach`).
+
+    \b
+    Exit status: 0.
+    """
+    from pug.resources import bundled
+
+    for title, folder, sub in BUNDLED:
+        where = f"{folder}/{sub}" if sub else folder
+        click.echo(f"{title} ({where}/):")
+        for name in _bundled_names(folder, sub):
+            click.echo(f"  {name:<20} {_summary(bundled(f'{where}/{name}.pug'))}".rstrip())
+
+
+def _summary(path: Path, width: int = 76) -> str:
+    """A bundled file's opening comment, its first sentence: what the file is."""
+    words = []
+    for line in path.read_text(encoding="utf-8").splitlines():
+        if not line.startswith(";"):
+            break
+        words.append(line.lstrip(";").strip())
+    text = " ".join(w for w in words if w)
+    end = text.find(". ")
+    text = text if end < 0 else text[: end + 1]
+    return text if len(text) <= width else text[: width - 1].rstrip() + "…"
 
 
 @main.command()

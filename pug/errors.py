@@ -1,7 +1,9 @@
 """Source positions and the one error type for mistakes a user can make.
 
-A `PugError` always carries where it happened (or says "unknown location") and is
-rendered as ``FILE:LINE:COL: error: MESSAGE`` followed by the source line and a caret.
+A `PugError` carries where it happened and is rendered as
+``FILE:LINE:COL: error: MESSAGE`` followed by the source line and a caret; one that
+belongs to no .pug text (an output path, a scheduler address) is one plain line,
+``pug: error: MESSAGE``.
 Anything else that escapes is an internal bug, never a user error.
 """
 
@@ -37,8 +39,9 @@ class PugError(Exception):
         self.source = source  # the file's text, when already in memory
 
     def render(self, sources: dict[str, str] | None = None) -> str:
-        where = str(self.span) if self.span else "unknown location"
-        lines = [f"{where}: {self.severity}: {self.message}"]
+        if self.span is None:  # no .pug text to point into: one plain line (CONTRACT §2)
+            return f"pug: {self.severity}: {self.message}"
+        lines = [f"{self.span}: {self.severity}: {self.message}"]
         if self.source is None and sources and self.span is not None:
             self.source = sources.get(self.span.file)
         text = self._source_line()

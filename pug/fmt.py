@@ -26,9 +26,10 @@ def format_text(text: str, file: str) -> str:
     return format_source(items, comments)
 
 
-def format_files(files, *, check_only: bool = False) -> list[str]:
-    """Format each file; returns those that changed (or would). Raises PugErrors with
-    every error found, after formatting the files that had none."""
+def format_files(files, *, check_only: bool = False, changes: dict | None = None) -> list[str]:
+    """Format each file; returns those that changed (or would), and puts their old and
+    new text in `changes` when given. Raises PugErrors with every error found, after
+    formatting the files that had none."""
     errors: list[PugError] = []
     changed: list[str] = []
     for name in files:
@@ -42,6 +43,8 @@ def format_files(files, *, check_only: bool = False) -> list[str]:
             continue
         _same_content(text, new, name)
         changed.append(name)
+        if changes is not None:
+            changes[name] = (text, new)
         if not check_only:
             try:
                 write_atomic(Path(name), new)

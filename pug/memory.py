@@ -7,6 +7,7 @@ learner adds skills and concepts; duplicate names are user errors naming both pl
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 from pug.errors import PugError
@@ -71,9 +72,30 @@ class KnowledgeBase:
             _motive_heads=dict(self._motive_heads),
         )
 
-    def learn(self, form: ast.Concept | ast.Skill) -> None:
+    def learn(self, form: ast.Concept | ast.Skill) -> ast.Concept | ast.Skill:
+        """Add a learned form, positioned in its own printed text: a fault inside it at run
+        time then names the form and, through its provenance comment, the goal it was
+        learned for (its "file" is ``learned skill NAME (PROVENANCE)``). Returns the form
+        as stored (equal to the one given)."""
+        form = self._positioned(form)
         self.add(form)
         self.learned.append(form)
+        return form
+
+    def _positioned(self, form: ast.Concept | ast.Skill) -> ast.Concept | ast.Skill:
+        from pug.syntax.builder import build
+        from pug.syntax.printer import print_form
+        from pug.syntax.reader import read
+
+        spec = form_of(form)
+        text = print_form(form)
+        why = (form.comment or "").splitlines()[0].removeprefix("learned by pug: ") if form.comment else ""
+        file = f"learned {spec.keyword} {form.name}" + (f" ({why})" if why else "")
+        module, errors = build(read(text, file)[0], file, text)
+        if errors or len(module.forms) != 1:  # the printer and reader disagree: a bug, keep the form as given
+            return form
+        self.sources[file] = text
+        return dataclasses.replace(module.forms[0], comment=form.comment)
 
     def control_max(self, entity: str, attr: str) -> float | None:
         control = self.controls.get((entity, attr))

@@ -29,7 +29,14 @@ class Session:
     kb_files: list[str]  # loaded files that hold knowledge but no scenario
 
 
-def load_scenario(scenario_path: str | Path, kb_paths=()) -> tuple[KnowledgeBase, ast.Scenario, list[str]]:
+def load_scenario(
+    scenario_path: str | Path, kb_paths=(), scenario_name: str | None = None
+) -> tuple[KnowledgeBase, ast.Scenario, list[str]]:
+    """Load the scenario file and extra knowledge; everything `pug check` rejects is
+    rejected here too, before anything runs. A file holding several scenarios needs
+    `scenario_name`."""
+    from pug.check import Checker
+
     loader = Loader()
     loader.load(scenario_path)
     for p in kb_paths:
@@ -37,6 +44,9 @@ def load_scenario(scenario_path: str | Path, kb_paths=()) -> tuple[KnowledgeBase
     if loader.errors:
         raise PugErrors(loader.errors)
     kb = loader.kb
+    errors = Checker(kb, loader.modules).run()
+    if errors:
+        raise PugErrors(errors)
     own = [m for m in loader.modules if m.file == str(scenario_path)]
     scenarios = [f for m in own for f in m.forms if isinstance(f, ast.Scenario)]
     if not scenarios:
@@ -45,7 +55,7 @@ def load_scenario(scenario_path: str | Path, kb_paths=()) -> tuple[KnowledgeBase
             "this file defines no (scenario ...)",
             source=kb.sources.get(str(scenario_path)),
         )
-    scenario = scenarios[0]
+    scenario = _choose(scenarios, scenario_name, str(scenario_path), kb)
     if scenario.world not in WORLDS:
         raise PugError(
             scenario.span,
@@ -56,10 +66,33 @@ def load_scenario(scenario_path: str | Path, kb_paths=()) -> tuple[KnowledgeBase
     return kb, scenario, kb_files
 
 
+def _choose(scenarios: list[ast.Scenario], name: str | None, file: str, kb: KnowledgeBase) -> ast.Scenario:
+    names = [s.name for s in scenarios]
+    if name is None:
+        if len(scenarios) > 1:
+            raise PugError(
+                scenarios[1].span,
+                f"this file holds {len(scenarios)} scenarios ({', '.join(names)}): choose one with --scenario NAME",
+                source=kb.sources.get(file),
+            )
+        return scenarios[0]
+    for s in scenarios:
+        if s.name == name:
+            return s
+    from pug.errors import did_you_mean
+
+    raise PugError(
+        Span(file, 1, 1),
+        f"no scenario '{name}' in this file; it holds {', '.join(names)}{did_you_mean(name, names)}",
+        source=kb.sources.get(file),
+    )
+
+
 def make_session(
     scenario_path,
     kb_paths=(),
     *,
+    scenario_name: str | None = None,
     learn: bool = True,
     trace_stream=None,
     max_cycles: int | None = None,
@@ -68,7 +101,7 @@ def make_session(
     trace_level: str = "cycles",
 ) -> Session:
     """`trace_stream` and `reporter` subscribe to the run's event bus (`bus`, or a new one)."""
-    kb, scenario, kb_files = load_scenario(scenario_path, kb_paths)
+    kb, scenario, kb_files = load_scenario(scenario_path, kb_paths, scenario_name)
     world = WORLDS[scenario.world](scenario, kb)
     bus = bus if bus is not None else Bus()
     if trace_stream is not None:

@@ -3,7 +3,8 @@ exits 2 and reports exactly the errors the file's header announces, each as
 FILE:LINE:COL: error: MESSAGE with the source line and a caret, and never a traceback.
 
 Each corpus file starts with one or more lines ``; expect: [FILE:]LINE:COL PHRASE``:
-an error at that position whose message contains PHRASE (FILE defaults to the corpus
+an error at that position whose message contains PHRASE (``; warning: ...`` the same
+for a warning; a file with warnings only must exit 0) (FILE defaults to the corpus
 file itself; positions count the header lines). Files that cannot hold a comment are
 listed in EXPECT instead. Files under tests/corpus/lib/ are helpers that corpus files
 include, not cases of their own.
@@ -23,20 +24,28 @@ from pug.cli import main
 
 CORPUS = Path(__file__).parent / "corpus"
 CASES = sorted(p.name for p in CORPUS.glob("*.pug"))
-EXPECT = {"empty.pug": [("empty.pug", 1, 1, "file holds no forms")]}
-HEADER = re.compile(r"^; expect: (?:(?P<file>[^\s:]+):)?(?P<line>\d+):(?P<col>\d+) (?P<phrase>.+?)\r?$")
+EXPECT = {"empty.pug": [("error", "empty.pug", 1, 1, "file holds no forms")]}
+HEADER = re.compile(
+    r"^; (?P<kind>expect|warning): (?:(?P<file>[^\s:]+):)?(?P<line>\d+):(?P<col>\d+) (?P<phrase>.+?)\r?$"
+)
 ERROR_LINE = re.compile(r"^(?P<file>[^\s].*?):(?P<line>\d+):(?P<col>\d+): error: (?P<message>.*)$")
+REPORT_LINE = re.compile(r"^(?P<file>[^\s].*?):(?P<line>\d+):(?P<col>\d+): (?P<kind>error|warning): (?P<message>.*)$")
 
 
-def expectations(name: str) -> list[tuple[str, int, int, str]]:
+def expectations(name: str) -> list[tuple[str, str, int, int, str]]:
+    """(kind, file, line, column, phrase) announced by the file's header."""
     if name in EXPECT:
         return EXPECT[name]
     out = []
-    for raw in (CORPUS / name).read_bytes().split(b"\n"):
+    lines = (CORPUS / name).read_bytes().split(b"\n")
+    if lines and lines[0].startswith(b"; ") and not HEADER.match(lines[0].decode("utf-8", errors="replace")):
+        lines = lines[1:]  # a first line saying what the mistake is
+    for raw in lines:
         m = HEADER.match(raw.decode("utf-8", errors="replace"))
         if not m:
             break
-        out.append((m["file"] or name, int(m["line"]), int(m["col"]), m["phrase"]))
+        kind = "error" if m["kind"] == "expect" else "warning"
+        out.append((kind, m["file"] or name, int(m["line"]), int(m["col"]), m["phrase"]))
     return out
 
 
@@ -56,18 +65,26 @@ def test_corpus_case(name, monkeypatch):
     expected = expectations(name)
     assert expected, f"{name} has no '; expect:' header"
     code, output = run_check(monkeypatch, name)
-    assert code == 2, output
+    errors = sum(1 for e in expected if e[0] == "error")
+    assert code == (2 if errors else 0), output
     assert "Traceback" not in output
-    errors = [ERROR_LINE.match(line) for line in output.splitlines()]
-    errors = [m for m in errors if m]
-    found = [(m["file"], int(m["line"]), int(m["col"]), m["message"]) for m in errors]
-    for file, line, col, phrase in expected:
-        assert any((f, ln, c) == (file, line, col) and phrase in msg for f, ln, c, msg in found), (
-            f"expected {file}:{line}:{col} ... {phrase!r} in:\n{output}"
+    reports = [m for m in map(REPORT_LINE.match, output.splitlines()) if m]
+    found = [(m["kind"], m["file"], int(m["line"]), int(m["col"]), m["message"]) for m in reports]
+    for kind, file, line, col, phrase in expected:
+        assert any((k, f, ln, c) == (kind, file, line, col) and phrase in msg for k, f, ln, c, msg in found), (
+            f"expected {file}:{line}:{col}: {kind}: ... {phrase!r} in:\n{output}"
         )
-    assert len(found) == len(expected), f"unexpected extra errors:\n{output}"
-    count = len(expected)
-    assert output.rstrip().endswith(f"{count} error{'s' if count != 1 else ''}")
+    assert len(found) == len(expected), f"unexpected extra reports:\n{output}"
+    if errors:
+        assert output.rstrip().splitlines()[-1].startswith(f"{errors} error{'s' if errors != 1 else ''}")
+
+
+def test_the_corpus_holds_at_least_15_scenario_mistakes():
+    """Misspelt attributes and types, missing attributes, impossible values, goals that
+    can never hold: each caught by `pug check` before anything runs."""
+    scenario_cases = [n for n in CASES if "(scenario" in (CORPUS / n).read_text(encoding="utf-8", errors="replace")]
+    caught = [n for n in scenario_cases if any(k == "error" for k, *_ in expectations(n))]
+    assert len(caught) >= 15, caught
 
 
 @pytest.mark.parametrize("name", ["three-errors.pug", "unbound-variable.pug", "unknown-world.pug"])
@@ -119,6 +136,6 @@ def test_the_real_command_on_the_whole_corpus():
     )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr + proc.stdout
-    reported = {m["file"] for m in map(ERROR_LINE.match, proc.stderr.splitlines()) if m}
+    reported = {m["file"] for m in map(REPORT_LINE.match, proc.stderr.splitlines()) if m}
     assert set(CASES) - reported <= {"include-cycle-a.pug", "include-cycle-b.pug", "error-in-include.pug"}
     assert "unknown location" not in proc.stderr

@@ -9,6 +9,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from pug.errors import did_you_mean
+
 
 @dataclass(frozen=True, slots=True)
 class Attribute:
@@ -30,11 +32,18 @@ class Attribute:
                 return f"^{self.name} must be a number, not {_show(value)}"
             if self.positive and value <= 0:
                 return f"^{self.name} must be positive, not {_show(value)}"
-            if (self.low is not None and value < self.low) or (self.high is not None and value > self.high):
-                return f"^{self.name} {_show(value)} is out of range: it must lie in [{_show(self.low)}, {_show(self.high)}]{self.why}"
+            low = self.low is not None and value < self.low
+            high = self.high is not None and value > self.high
+            if low or high:
+                if self.low is not None and self.high is not None:
+                    wanted = f"lie in [{_show(self.low)}, {_show(self.high)}]"
+                else:
+                    wanted = f"be at least {_show(self.low)}" if low else f"be at most {_show(self.high)}"
+                return f"^{self.name} {_show(value)} is out of range: it must {wanted}{self.why}"
             return None
         if self.kind == "symbol" and self.choices and value not in self.choices:
-            return f"^{self.name} must be {' or '.join(self.choices)}, not {_show(value)}"
+            hint = did_you_mean(str(value), self.choices)
+            return f"^{self.name} must be {' or '.join(self.choices)}, not {_show(value)}{hint}"
         return None
 
 
