@@ -246,3 +246,36 @@ def test_the_order_of_elements_never_changes_the_result(base, reordered, learned
     assert _reached(a) and _reached(b)
     assert a.summary["cycles"] == b.summary["cycles"]
     assert _skill_shapes(a) and _skill_shapes(a) == _skill_shapes(b)
+
+
+# ---------------------------------------------------------------- random starts
+
+FAMILIES = sorted((HERE / "families").glob("*.pug"))
+
+
+def _family_params():
+    return [pytest.param(f, id=f.stem, marks=_case_marks(f.stem)) for f in FAMILIES]
+
+
+def _sweep(family: Path, n: int, folder: Path) -> None:
+    r = pug("sweep", family, "--n", n, "--seed", 0, "--workers", 1, "-q", "-o", folder)
+    failures = sorted(p.name for p in (folder / "failures").glob("*.pug")) if (folder / "failures").exists() else []
+    assert r.code == 0 and not failures, (r.output, failures)
+
+
+def test_every_family_is_a_domain_of_its_own_name():
+    assert FAMILIES and all((HERE / f.name).exists() for f in FAMILIES)
+
+
+@pytest.mark.parametrize("family", _family_params())
+def test_random_starts_learn_from_scratch(family, tmp_path):
+    """The scenario is one instance: from random starts (either side of a set-point,
+    gates part open, either wiring) learning from scratch still reaches the goal, so a
+    learner fitted to the one scenario fails here."""
+    _sweep(family, 10, tmp_path)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("family", [f for f in FAMILIES if f.stem not in LEARNER_GAPS], ids=lambda f: f.stem)
+def test_many_random_starts_learn_from_scratch(family, tmp_path):
+    _sweep(family, 200, tmp_path)
