@@ -13,7 +13,10 @@ improving step is taken until none improves. The goals' final veracity breaks ti
 
 The chosen set is a commitment: while the task plan's own intentions are predicted
 safe they run as they are; otherwise the last motion plan is kept as long as its
-simulation predicts no harm, and the search runs again only when it does.
+simulation predicts no harm, and the search runs again only when it does. When
+HOPELESS_AFTER searches in a row find no harmless plan that moves, the search backs
+off: the last one's best plan runs for 1, 2, 4 ... up to MAX_SKIP cycles before the
+next search (hopeless instances would otherwise search every cycle to the limit).
 """
 
 from __future__ import annotations
@@ -25,6 +28,8 @@ from pug.syntax import ast
 from pug.task import GoalNode, TaskPlanner
 
 MAX_STEPS = 4
+HOPELESS_AFTER = 8  # failed searches in a row (no harmless, moving plan) before backing off
+MAX_SKIP = 16  # at most this many cycles between searches while they keep failing
 STALL = 1e-4  # goal veracity gained over a horizon below which a plan goes nowhere
 PROGRESS_WEIGHT = 1.0  # weight of the goals' final veracity in a trajectory's value
 
@@ -71,6 +76,10 @@ class MotionPlanner:
         self._last_dropped: list[Intention] = []
         self._maintaining: dict[Intention, Goal] = {}  # chosen maintenance intention -> its subgoal
         self._negative_motives = [m for m in processor.kb.motives if not _never_negative(m.function)]
+        self._clean = True  # whether the last search found a harmless plan that moves
+        self._failed = 0  # searches in a row that did not
+        self._skip = 0  # cycles left before searching again (hopeless for now)
+        self._failed_base: list[Intention] = []
 
     def value(self, trajectory: Trajectory, goals: list[Goal]) -> float:
         final = trajectory.states[-1] if trajectory.states else None
@@ -97,9 +106,17 @@ class MotionPlanner:
                 return kept
         trajectory = self.simulator.rollout(state, base, goals, self.threshold)
         if not trajectory.negatives:
-            self.committed = base
+            self.committed, self._failed, self._skip = base, 0, 0
             return base
+        if self._skip > 0 and base == self._failed_base and self.committed:
+            # hopeless for now: every recent search failed; keep its best, search later
+            self._skip -= 1
+            return self.committed
         self.committed = self.search(trees, state, base, trajectory, goals)
+        self._failed = 0 if self._clean else self._failed + 1
+        self._failed_base = base
+        if self._failed >= HOPELESS_AFTER:  # back off: 1, 2, 4 ... MAX_SKIP cycles
+            self._skip = min(2 ** (self._failed - HOPELESS_AFTER), MAX_SKIP)
         return self.committed
 
     def _harm_possible(self, state: BeliefState) -> bool:
@@ -161,6 +178,8 @@ class MotionPlanner:
                 break
             current, best = cand, value
         current = self._unstall(current, seen, state, goals)
+        chosen = next((t for _v, c, t in seen if c == current), None)
+        self._clean = chosen is not None and not chosen.negatives and not self._stalls(chosen, state, goals)
         self._last_dropped = [i for i in base if i not in current]
         self._maintaining = {}
         for node in self.maintenance:

@@ -139,9 +139,25 @@ class CSkill:
         self.target_id = CPattern(ast.Pattern(pattern.type, tuple(s for s in pattern.slots if s.attr == "id")))
         self._lookups: dict[Intention, tuple | None] = {}
         self._controls: dict[Intention, tuple | None] = {}
+        # the attributes :elements name: when none is dynamic, the instances depend only
+        # on the entities' layout, so they are worked out once per layout
+        self._element_attrs = frozenset(slot.attr for p in skill.elements for slot in p.slots)
+        self._instances: dict[Goal | None, list[Intention]] = {}
+        self._instances_layer: object = None
 
     def instances(self, state: BeliefState, goal: Goal | None = None) -> list[Intention]:
         """Intentions of this skill, restricted to those whose target is `goal`."""
+        layer = state.layer
+        if layer is None or not self._element_attrs.isdisjoint(layer.dynamic):
+            return self._match_instances(state, goal)
+        if layer is not self._instances_layer:
+            self._instances, self._instances_layer = {}, layer
+        out = self._instances.get(goal)
+        if out is None:
+            out = self._instances[goal] = self._match_instances(state, goal)
+        return list(out)
+
+    def _match_instances(self, state: BeliefState, goal: Goal | None) -> list[Intention]:
         env0: dict | None = {}
         if goal is not None:
             env0 = self.target_id.match({"id": goal.id}, {})

@@ -43,3 +43,33 @@ def test_a_state_off_the_prediction_is_simulated_afresh():
     moved["object"][0]["distance"] += 1e-3  # the world did not do what the model said
     sim.rollout(agent.inference.infer(moved), intentions, goals, agent.threshold)
     assert sim.reused == 0
+
+
+def test_searches_back_off_while_they_keep_failing(monkeypatch):
+    from pug import motion
+
+    session = make_session(bundled("scenarios/avoid-obstacles.pug"), [bundled("kb/rover-skills.pug")], learn=False)
+    agent = session.agent
+    planner = agent.motion
+    while not planner.maintenance:  # up to the first search: the task plan is predicted to collide
+        agent.step()
+    state = agent.inference.infer(agent.world.perceive())
+    trees = agent.task.plan(agent.goals, state, agent.threshold)
+    searched = []
+    search = planner.search
+
+    def failing(*args):  # every search finds nothing harmless that moves
+        searched.append(1)
+        out = search(*args)
+        planner._clean = False
+        return out
+
+    monkeypatch.setattr(planner, "search", failing)
+    monkeypatch.setattr(planner, "_still_valid", lambda *args: [])
+    planner._failed = planner._skip = 0
+    for _ in range(20):
+        planner.plan(trees, state)
+    # 8 failures, then searches 1, 2 and 4 cycles apart (skipped cycles keep the plan)
+    assert motion.HOPELESS_AFTER == 8
+    assert len(searched) == 8 + 3
+    assert planner.committed
