@@ -18,6 +18,7 @@ from __future__ import annotations
 from pug.errors import PugError
 from pug.trace import read_records
 
+EVENTS = ("retrieval-failure", "learned", "learning-failure", "collision", "cancel")  # told at their cycle
 ZERO_SHOWN = 8  # beliefs at veracity 0 and utility 0 are counted, not listed, beyond this
 CREEP = 0.05  # a goal this close below its threshold, still rising, is creeping toward it
 
@@ -69,6 +70,31 @@ def heading(run: Run) -> list[str]:
         crashes = f", {s['collisions']} collisions" if s.get("collisions") else ""
         out.append(f"outcome: {outcome} after {s['cycles']} cycles{crashes}")
     return out
+
+
+def story(r: dict) -> tuple[tuple[str, str], str] | None:
+    """A story record in words: ((label, rich style), the rest), or None for other kinds.
+    The console, `pug explain` and `pug view` tell events the same way."""
+    kind = r["type"]
+    if kind == "retrieval-failure":
+        return ("no skill", "yellow"), f" for {r['goal']} ({r['where']})"
+    if kind == "learned":
+        where = f" — {r['where']}" if r.get("where") else ""
+        return (f"learned {r['kind']}", "bold green"), f" {r['name']} for {r['goal']}{where}"
+    if kind == "learning-failure":
+        return ("cannot learn", "bold red"), f": {r['message']}"
+    if kind == "intention-started":
+        return ("start", "cyan"), f" {r['intention']} ({r['reason']})"
+    if kind == "intention-stopped":
+        return ("stop", "magenta"), f" {r['intention']} ({r['reason']})"
+    if kind == "collision":
+        a, b = (list(r["entities"]) + ["?", "?"])[:2]
+        return ("collision", "bold red"), f" {a} touches {b}"
+    if kind == "cancel":
+        return ("controls cancel", "bold yellow"), f" {r['text']}"
+    if kind == "stop":
+        return ("run stops", "bold red"), f": {r['reason']}"
+    return None
 
 
 # ---------------------------------------------------------------- the stop
@@ -212,6 +238,12 @@ def cycle_lines(run: Run, cycle: int) -> list[str]:
     if len(quiet) > ZERO_SHOWN:
         out.append(f"  and {len(quiet)} more at veracity 0 with no utility")
     plan = run.plans.get(cycle)
+    happened = [r for r in run.records if r.get("cycle") == cycle and r["type"] in EVENTS]
+    if happened:
+        out.append("events")
+        for r in happened:
+            (label, _style), rest = story(r)
+            out.append(f"  {label}{rest}")
     out.append("intentions")
     for r in run.of("intention-started", cycle):
         out.append(f"  started {r['intention']}: {r['reason']}")

@@ -24,6 +24,7 @@ from rich.table import Table
 from rich.text import Text
 
 from pug.events import PLAN, Bus
+from pug.explain import candidate_lines, story, tree_lines
 
 CHANGE = 1e-3  # a belief's veracity must move this much to be shown as changed (-vv)
 FLICKER = 10  # cycles: a restart this soon after a stop is not re-announced
@@ -139,8 +140,6 @@ class Reporter:
         return out
 
     def _on_plan(self, r: dict) -> None:
-        from pug.explain import candidate_lines, tree_lines
-
         lines = tree_lines(r["tree"], r["threshold"]) + tree_lines(r["maintenance"], r["threshold"])
         lines += candidate_lines(r)
         shape = [_NUMBER.sub("#", line) for line in lines]  # the plan without its numbers
@@ -156,31 +155,6 @@ class Reporter:
         if self.quiet:
             return
         self.console.print(summary_table(session, result))
-
-
-def story(r: dict) -> tuple[tuple[str, str], str] | None:
-    """A story record in words: ((label, rich style), the rest), or None for other kinds.
-    The console and `pug view` tell events the same way."""
-    kind = r["type"]
-    if kind == "retrieval-failure":
-        return ("no skill", "yellow"), f" for {r['goal']} ({r['where']})"
-    if kind == "learned":
-        where = f" — {r['where']}" if r.get("where") else ""
-        return (f"learned {r['kind']}", "bold green"), f" {r['name']} for {r['goal']}{where}"
-    if kind == "learning-failure":
-        return ("cannot learn", "bold red"), f": {r['message']}"
-    if kind == "intention-started":
-        return ("start", "cyan"), f" {r['intention']} ({r['reason']})"
-    if kind == "intention-stopped":
-        return ("stop", "magenta"), f" {r['intention']} ({r['reason']})"
-    if kind == "collision":
-        a, b = (list(r["entities"]) + ["?", "?"])[:2]
-        return ("collision", "bold red"), f" {a} touches {b}"
-    if kind == "cancel":
-        return ("controls cancel", "bold yellow"), f" {r['text']}"
-    if kind == "stop":
-        return ("run stops", "bold red"), f": {r['reason']}"
-    return None
 
 
 def summary_table(session, result) -> Table:

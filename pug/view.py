@@ -21,6 +21,7 @@ from importlib.resources import files
 from pathlib import Path
 
 from pug.errors import PugError
+from pug.explain import story
 from pug.trace import read_records
 from pug.worlds.rover2d import SIZE
 
@@ -168,8 +169,6 @@ def _simulated(records, cycles, plans, robots) -> dict[int, list[dict]]:
 
 def _events(records: list[dict]) -> list[dict]:
     """The story (as the console tells it) with each event's cycle."""
-    from pug.report import story
-
     out = []
     for r in records:
         told = story(r)
