@@ -189,10 +189,16 @@ def test_a_world_that_returns_bad_percepts_is_told_so(drone_file):
         pug.Agent(pug.load(drone_file), world=Blind())
 
 
-def test_the_docs_show_this_example():
+def test_the_docs_show_this_example(drone_file):
     text = DOCS.read_text(encoding="utf-8")
     assert DRONE_PUG in text
     assert inspect.getsource(Drone) in text
+    # and what it prints, as the docs show it
+    agent = pug.Agent(pug.load(drone_file), world=Drone(pad=12.0))
+    first = agent.step()
+    result = agent.run()
+    assert f"# {first.intentions} {first.controls}" in text
+    assert f"# {result.achieved} {result.cycles} {result.learned_skills}" in text
 
 
 def test_the_trace_is_the_one_pug_run_writes(pug_cli, tmp_path):
