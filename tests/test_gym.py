@@ -161,16 +161,50 @@ def test_pendulum_is_learned_from_scratch_in_the_first_episode():
     assert abs(theta) <= 0.002 + 1e-6 and abs(speed) <= 0.01 + 1e-6
 
 
-def test_mountain_car_is_beyond_one_step_affordances():
-    """A documented limit (docs/api.md): pushing toward the flag is all a one-step
-    affordance can favour, and the engine is weaker than the slope. If this starts to
-    reach the flag (chains, planning over many steps), update the docs."""
+def test_mountain_car_stops_while_coasting():
+    """MountainCarContinuous-v0 (tests/gym/mountain-car.pug, its physics in .pug): the
+    learned skill pushes toward the flag while that raises at-flag on the next step and
+    is not afforded while the car rolls back, so the car coasts; pug's stuck rule (no
+    intention for 25 cycles) ends the run there, the car still moving (docs/api.md)."""
     agent = pug.Agent(pug.load(HERE / "gym" / "mountain-car.pug"))
     result = agent.run()
-    assert not result.achieved
+    assert not result.achieved and result.reason == "stuck: no intention runs"
     assert len(result.learned_skills) == 1 and "^force +" in agent.learned_source()  # toward the flag only
+    assert abs(agent.world.history[-1]["C1"]["velocity"]) > 1e-3  # it was coasting, not stuck
+
+
+def test_mountain_car_is_reached_when_coasting_may_last(monkeypatch):
+    """Pushing only while it helps, coasting otherwise, pumps the energy the engine
+    alone lacks: with the stuck rule relaxed, the flag in the first episode."""
+    import pug.stops
+
+    monkeypatch.setattr(pug.stops, "STUCK_CYCLES", 10**6)
+    agent = pug.Agent(pug.load(HERE / "gym" / "mountain-car.pug"))
+    result = agent.run()
+    assert result.achieved and result.cycles < 999
     positions = [h["C1"]["position"] for h in agent.world.history]
-    assert max(positions) < -0.3  # up the slope a little, then rolled back
+    assert min(positions) < -1.0  # it went far up the hill behind first
+
+
+class Hanging(gymnasium.Wrapper):
+    """Pendulum-v1 started hanging down, just off the bottom."""
+
+    def reset(self, **kwargs):
+        self.env.reset(**kwargs)
+        self.env.unwrapped.state = np.array([math.pi - 0.05, 0.0])
+        return self.env.unwrapped._get_obs(), {}
+
+
+def test_pendulum_is_swung_up_by_the_learned_skills_not_the_hand_written_ones():
+    env = Hanging(gymnasium.make("Pendulum-v1", max_episode_steps=400))
+    kb = pug.load(pug.bundled("scenarios/pendulum.pug"))
+    learned = pug.Agent(kb, world=pug.gym.env_world(kb, env), max_cycles=400).run()
+    assert learned.achieved  # pumped up from hanging, then held on top
+    kb = pug.load(pug.bundled("scenarios/pendulum.pug"), pug.bundled("kb/pendulum-skills.pug"))
+    world = pug.gym.env_world(kb, Hanging(gymnasium.make("Pendulum-v1", max_episode_steps=400)))
+    hand = pug.Agent(kb, world=world, learn=False, max_cycles=400).run()
+    assert not hand.achieved  # a local controller: it saturates and never lifts it
+    assert min(abs(math.atan2(h["P1"]["sin"], h["P1"]["cos"])) for h in world.history) > 2.0
 
 
 def test_make_arguments_and_reset_options_come_from_the_gym_entity(tmp_path):
