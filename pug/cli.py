@@ -186,6 +186,8 @@ def learn(scenario, output, force, kb_paths, trace_path, plot_path, no_learn, ma
 
     if no_learn:
         raise click.UsageError("pug learn always learns; to run without learning, use pug run --no-learn")
+    if output and not Path(output).resolve().parent.is_dir():  # before the run, not after it
+        raise PugError(None, f"cannot write {output}: no such directory {Path(output).parent}")
     session, result = _execute(scenario, kb_paths, trace_path, plot_path, False, max_cycles, quiet, verbose)
     if output:
         write_learned(session, Path(output), force=force)

@@ -124,6 +124,10 @@ def test_errors_outside_pug_text_are_one_plain_line(pug_cli, tmp_path):
         ran = pug_cli("run", "approach", "--no-learn", "-q", *args)
         assert ran.code == 2
         assert ran.stderr.startswith(message) and len(ran.stderr.strip().splitlines()) == 1, ran.stderr
+    for command, args, message in (("learn", ("-o", tmp_path / "no" / "l.pug"), "pug: error: cannot write"),):
+        ran = pug_cli(command, "approach", "-q", *args)
+        assert ran.code == 2
+        assert ran.stderr.startswith(message) and len(ran.stderr.strip().splitlines()) == 1, ran.stderr
 
 
 def test_run_rejects_what_check_rejects_before_running(pug_cli, tmp_path):
