@@ -367,7 +367,11 @@ def _summary(path: Path, width: int = 76) -> str:
 @click.option("--at-stop", is_flag=True, help="Explain why the run stopped (the default).")
 @user_errors
 def explain(trace, cycle, at_stop) -> None:
-    """Beliefs, goal tree, intentions and why, motion-plan candidates, controls; at a stop, its cause."""
+    """Beliefs, goal tree, intentions and why, motion-plan candidates, controls; at a stop, its cause.
+
+    \b
+    Exit status: 0; 2 bad input (a trace that cannot be read, a cycle it lacks).
+    """
     from pug.explain import explain_file
 
     if cycle is not None and at_stop:
@@ -381,7 +385,11 @@ def explain(trace, cycle, at_stop) -> None:
 @click.option("-o", "--output", type=click.Path(), required=True, help="The HTML file to write.")
 @user_errors
 def view(trace, output) -> None:
-    """Write one self-contained HTML page to scrub through the run in TRACE."""
+    """Write one self-contained HTML page to scrub through the run in TRACE.
+
+    \b
+    Exit status: 0; 2 bad input (a trace that cannot be read, an output path that cannot be written).
+    """
     from pug.view import write_view
 
     write_view(trace, output)

@@ -400,3 +400,63 @@ def test_an_unbound_variable_is_reported_once_per_form(check):
         (5, "unbound variable ?x in the skill's head"),
         (10, "unbound variable ?b in function 'f'"),
     ]
+
+
+def test_bundled_files_give_no_warnings():
+    warnings: list = []
+    check_files([str(p) for p in BUNDLED], warnings)
+    assert warnings == [], "\n".join(w.render() for w in warnings)
+
+
+def test_a_goal_judged_through_the_concepts_its_concept_needs(check):
+    """The reason follows :conditions into the concept that cannot hold."""
+    found = check(
+        """
+        (concept (seen ^id (?r ?o)) :elements ((robot ^id ?r) (object ^id ?o ^type target)))
+        (concept (reached ^id (?r ?o)) :elements ((robot ^id ?r)) :conditions ((seen ^id (?r ?o))))
+        (scenario s
+          :entities ((robot ^id R1 ^x 1.0 ^y 1.0) (object ^id B1 ^type obstacle ^x 5.0 ^y 5.0))
+          :goals ((reached ^id (R1 B1)) (not (reached ^id (R1 B1)))))
+        """
+    )
+    assert found == [
+        (
+            6,
+            11,
+            "goal (reached ^id (R1 B1)) can have no belief in the initial state: reached needs (seen ^id (?r ?o)), "
+            "and seen's element (object ^id ?o ^type target) matches no object: B1 has ^type obstacle, not target",
+        )
+    ]  # the negated goal can always hold
+
+
+def test_numbers_never_make_a_goal_impossible(check):
+    """Only what cannot change is judged: a far target is still reachable."""
+    found = check(
+        """
+        (concept (near ^id (?r ?o)) :elements ((robot ^id ?r) (object ^id ?o ^distance ?d)) :veracity (< ?d 0.5))
+        (scenario s
+          :entities ((robot ^id R1 ^x 1.0 ^y 1.0) (object ^id T1 ^type target ^x 9.0 ^y 9.0))
+          :goals ((near ^id (R1 T1))))
+        """
+    )
+    assert found == []
+
+
+def test_the_knowledge_base_has_a_table_for_every_form_that_has_one():
+    from pug.memory import KnowledgeBase
+    from pug.syntax.forms import FORMS, TABLES
+
+    kb = KnowledgeBase()
+    assert TABLES and all(hasattr(kb, t) for t in TABLES)
+    assert {f.table for f in FORMS.values() if f.table} == set(TABLES)
+
+
+def test_scope_says_which_binder_binds_each_variable():
+    from pug import scope
+    from pug.syntax.loader import parse_text
+
+    (skill,) = parse_text(
+        "(skill (s ?r ?o) :elements ((robot ^id ?r)) :conditions ((seen ^id (?r ?o) ^d ?d) (not (far ^id ?q)))"
+        " :binds ((?u (* 2 ?d))) :control ((robot ^id ?r ^move-rate ?u)) :target (near ^id (?r ?o)))"
+    ).forms
+    assert scope.bound_by(skill) == {"r": ":elements", "o": ":target", "d": ":conditions", "u": ":binds"}

@@ -72,7 +72,7 @@ def test_learn_refuses_no_learn(pug_cli):
     assert "pug learn always learns" in ran.stderr
 
 
-@pytest.mark.parametrize("command", ["run", "learn", "check", "fmt", "sweep", "list"])
+@pytest.mark.parametrize("command", ["run", "learn", "check", "fmt", "sweep", "list", "explain", "view"])
 def test_every_help_gives_the_exit_statuses(pug_cli, command):
     ran = pug_cli(command, "--help")
     assert ran.code == 0

@@ -395,3 +395,36 @@ def test_the_language_reference_covers_every_form_field_and_primitive():
             assert f"`{name}`" in doc, name
     for name in PRIMITIVES:
         assert f"`{name}`" in doc, name
+
+
+_FORMS = st.lists(
+    st.sampled_from(
+        [
+            "(control robot ^move-rate :max 0.1)",
+            "(concept (near ^id (?r ?o))\n  :elements ((robot ^id ?r) (object ^id ?o ^distance ?d)))",
+            '(include "rover.pug")',
+            "(function f (?x) (* 2.0 ?x))",
+            "(skill (go ?r)\n  :elements ((robot ^id ?r))\n  :control ((robot ^id ?r ^move-rate +))\n  :target (near ^id ?r))",
+        ]
+    ),
+    min_size=2,
+    max_size=6,
+)
+_BREAKS = st.sampled_from([" 1.2.3", " ?", ' "open', " \u00a0", " (", " ^"])
+
+
+@settings(max_examples=150, deadline=None)
+@given(_FORMS, st.data())
+def test_one_broken_form_never_hides_the_others(forms, data):
+    """Recovery at top-level forms: break one form (a bad token, or a list left open
+    with the next form starting at column 1) and every other form still reads, intact."""
+    k = data.draw(st.integers(0, len(forms) - 1))
+    bad = data.draw(_BREAKS)
+    broken = forms[k][:-1] + bad + forms[k][-1]  # inside its last list
+    text = "\n".join([*forms[:k], broken, *forms[k + 1 :]]) + "\n"
+    result = read_all(text, "f.pug")
+    assert result.errors
+    assert (result.errors[0].span.line, 1) >= (1 + sum(f.count("\n") + 1 for f in forms[:k]), 1)
+    expected = [read(f)[0][0] for i, f in enumerate(forms) if i != k]
+    assert list(result.items) == expected
+    assert len(result.dropped) == 1
