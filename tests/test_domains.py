@@ -35,6 +35,7 @@ LEARNER_GAPS: dict[str, str] = {
     "joint": "case 7: control -> rate -> level, two goals held together",
     "kiln": "case 2/6/7: heat through a chain, then cool",
     "reservoir": "case 7: control -> rate -> level",
+    "windscreen": "case 5/6: two wipers of one type with a process each; only one wiper's skill is learned",
     "oven": "case 6: a target with a negated condition and no :veracity",
     "shower": "case 5: the tap is not in the affordance's ^id, so the skill runs the cold tap",
 }
