@@ -321,9 +321,23 @@ def _nomatch(cond: ast.Cond):
     raise ValueError("no cond clause applies")
 
 
+_CODE: dict[tuple[str, str], object] = {}  # generated source -> its code object
+CODE_KEPT = 2048
+
+
 def _build(source: str, consts: dict[str, object], name: str = "_f") -> Callable:
+    """Define `name` from generated source, with `consts` as its globals. The code
+    object is kept by source text: the same structures over entities of the same
+    shape (a sweep's instances, a kb recompiled after learning) give the same text and
+    differ only in the constants, so Python compiles each text once."""
+    code = _CODE.get((source, name))
+    if code is None:
+        code = compile(source, f"<pug:{name}>", "exec")  # source is our own generated code
+        if len(_CODE) >= CODE_KEPT:
+            _CODE.pop(next(iter(_CODE)))
+        _CODE[(source, name)] = code
     namespace: dict[str, object] = {"_nomatch": _nomatch, **consts, "__builtins__": {}}
-    exec(compile(source, f"<pug:{name}>", "exec"), namespace)  # source is our own generated code
+    exec(code, namespace)
     return namespace[name]  # type: ignore[return-value]
 
 

@@ -10,8 +10,6 @@ the caller reruns the generic path, which reports the exact expression and bindi
 
 from __future__ import annotations
 
-import math
-
 from pug.expr import FunctionLibrary, _build, _Gen, float_typed
 from pug.syntax import ast
 
@@ -286,13 +284,6 @@ class _Unsupported(Exception):
     """A pattern the layout compiler does not unroll (it is compiled with loops)."""
 
 
-def _literal(value: object) -> str | None:
-    """Python source for a plain number, so it is folded into the code."""
-    if (value.__class__ is float and math.isfinite(value)) or value.__class__ is int:
-        return f"({value!r})" if value < 0 else repr(value)
-    return None
-
-
 class LayerCompiler(JoinCompiler):
     """Every concept, motive and process of a knowledge base, unrolled over one layout
     of percepts: each element pattern is matched *now* against the known entities on
@@ -314,7 +305,10 @@ class LayerCompiler(JoinCompiler):
 
     # ------------------------------------------------------------ values known now
     def lit(self, value: object) -> str:
-        return _literal(value) or self.const(value)
+        """A value read from the entities now: a named constant, so the same
+        structures over entities of the same shape give the same source (and Python
+        compiles it once, pug.expr._build)."""
+        return self.const(value)
 
     def table_code(self, predicate: str) -> str:
         return self.tables.get(predicate, "None")
