@@ -37,7 +37,10 @@ from pug.resources import bundled
 from pug.state import goal_of
 from pug.worlds import WORLDS
 
-__all__ = ["ScenarioEnv", "env_world"]
+__all__ = ["ScenarioEnv", "env_world", "ENV_ID"]
+
+#: gymnasium.make(ENV_ID, path="approach") builds a ScenarioEnv (registered on import)
+ENV_ID = "pug/Scenario-v0"
 
 
 def env_world(kb, env: gymnasium.Env, scenario: str | None = None, *, seed: int | None = None):
@@ -194,3 +197,8 @@ def _resolve(path: str | Path) -> Path:
         return p
     named = bundled(f"scenarios/{path}.pug")
     return named if named.exists() else p
+
+
+if ENV_ID not in gymnasium.registry:
+    # the scenario's :max-cycles truncates, so no TimeLimit wrapper is wanted
+    gymnasium.register(ENV_ID, entry_point=ScenarioEnv, disable_env_checker=False)

@@ -49,6 +49,13 @@ def test_a_family_draws_a_new_start_each_episode():
         pug.gym.ScenarioEnv(pug.bundled("scenarios/families/obstacles.pug"))  # a :repeat
 
 
+def test_gymnasium_make_builds_one():
+    env = gymnasium.make(pug.gym.ENV_ID, path="cart")
+    obs, _ = env.reset(seed=0)
+    assert env.unwrapped.observation_names[: len(obs)] == ["C1.position", "C1.battery", "C1.force", "M1.position"]
+    assert env.step(np.array([1.0], dtype=np.float32))[0][0] == pytest.approx(1.1)  # pushed 0.1 forward
+
+
 def test_the_action_box_is_the_declared_controls_and_their_max():
     env = pug.gym.ScenarioEnv("approach")  # a bundled scenario by name
     assert env.action_names == ["R1.move-rate", "R1.turn-rate"]
