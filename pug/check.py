@@ -570,7 +570,7 @@ class Checker:
         if world is None or len(self.errors) > count:
             return
         warned = len(self.warnings)
-        if not self.world_entities(s, world) or world.percepts is None:
+        if not self.world_entities(s.entities, world) or world.percepts is None:
             return  # one mistake, one error: no goal is judged against entities already wrong
         first = world.percepts(s, self.kb)
         if len(self.warnings) == warned:  # entities warned of say nothing sure of what processes change
@@ -583,15 +583,16 @@ class Checker:
                     self.error(goal.span, f"goal {_text(goal)} can have no belief in the initial state: {reason}")
 
     # ------------------------------------------------------------ scenarios and their worlds
-    def world_entities(self, s: ast.Scenario, world: WorldInfo) -> bool:
-        """Hold a scenario's entities to what its world declares; True when they pass."""
+    def world_entities(self, entities: Iterable[ast.Pattern], world: WorldInfo) -> bool:
+        """Hold entities (a scenario's, or a family's whose values may be expressions of
+        its draws) to what their world declares; True when they pass."""
         count = len(self.errors)
         if world.types is None:
             if world.known is not None:
-                self.known_entities(s, world)
+                self.known_entities(entities, world)
             return len(self.errors) == count
         names = [t.name for t in world.types]
-        for entity in s.entities:
+        for entity in entities:
             etype = world.entity_type(entity.type)
             if etype is None:
                 self.error(
@@ -617,6 +618,8 @@ class Checker:
                         f"{_a(entity.type)} takes {', '.join('^' + a for a in allowed)}",
                     )
                     continue
+                if not isinstance(slot.value, (ast.Num, ast.Sym, ast.Str, ast.Tuple)):
+                    continue  # a family's expression: its value is known only when drawn
                 problem = attr.problem(_constant(slot.value))
                 if problem is not None:
                     self.error(slot.value.span or slot.span, f"{label}: {problem}")
@@ -630,11 +633,11 @@ class Checker:
                 )
         return len(self.errors) == count
 
-    def known_entities(self, s: ast.Scenario, world: WorldInfo) -> None:
+    def known_entities(self, entities: Iterable[ast.Pattern], world: WorldInfo) -> None:
         """A world that takes entities as listed (process): warn of types and attributes no
         knowledge mentions, which are most likely misspelt."""
         known = world.known(self.kb)
-        for entity in s.entities:
+        for entity in entities:
             attrs = known.get(entity.type)
             if attrs is None:
                 hint = did_you_mean(entity.type, list(known))
@@ -729,8 +732,11 @@ class Checker:
                         )
 
     def check_family(self, f: ast.Family) -> None:
-        """A family: draws in order, entity values over draws, known world and goals."""
-        self.known_world(f)
+        """A family: draws in order, entity values over draws, known world and goals, its
+        entities (and repeated ones) what the world declares."""
+        world = self.known_world(f)
+        if world is not None:
+            self.world_entities([*f.entities, *(r.entity for r in f.repeats)], world)
         self._random_ok = True
         try:
             bound: set[str] = set()

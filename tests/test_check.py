@@ -460,3 +460,22 @@ def test_scope_says_which_binder_binds_each_variable():
         " :binds ((?u (* 2 ?d))) :control ((robot ^id ?r ^move-rate ?u)) :target (near ^id (?r ?o)))"
     ).forms
     assert scope.bound_by(skill) == {"r": ":elements", "o": ":target", "d": ":conditions", "u": ":binds"}
+
+
+def test_family_entities_are_held_to_their_world(check):
+    found = check(
+        """
+        (concept (at ^id (?r ?o)) :elements ((robot ^id ?r) (object ^id ?o ^type target)))
+        (family f
+          :draw ((?x (uniform 1.0 2.0)))
+          :entities ((robot ^id R1 ^x ?x ^y 5.0 ^heding 0.0) (object ^id T ^type target ^x 8.0 ^y 5.0))
+          :repeat ((2 (object ^id B ^type obstcle ^x (+ ?x 3.0)) :draw ()))
+          :goals ((at ^id (R1 T))))
+        """
+    )
+    assert messages(found) == [
+        "unknown attribute ^heding of a robot in rover2d (did you mean ^heading?); "
+        "a robot takes ^id, ^x, ^y, ^heading, ^radius, ^fuel",
+        "object B has no ^y: an object in rover2d needs ^id, ^type, ^x and ^y",
+        "object B: ^type must be target or obstacle, not 'obstcle' (did you mean 'obstacle'?)",
+    ]
