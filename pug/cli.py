@@ -110,8 +110,8 @@ def resolve(name: str, folder: str, sub: str = "") -> str:
     )
 
 
-def _execute(scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, quiet, verbose):
-    from pug.report import Reporter
+def _execute(scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, quiet, verbose, story_to=None):
+    from pug.report import Reporter, make_console
     from pug.session import DEFAULT_SCENARIO, bundled, make_session
 
     path = resolve(scenario, "scenarios") if scenario is not None else str(bundled("scenarios/" + DEFAULT_SCENARIO))
@@ -125,7 +125,7 @@ def _execute(scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, qu
 
     level = click.get_current_context().meta.get("pug.trace_level", "cycles")
     bus = Bus()
-    reporter = Reporter(quiet=quiet, verbose=verbose)
+    reporter = Reporter(quiet=quiet, verbose=verbose, console=make_console(story_to) if story_to else None)
     reporter.subscribe(bus)
     history = None
     if plot_path:
@@ -188,11 +188,13 @@ def learn(scenario, output, force, kb_paths, trace_path, plot_path, no_learn, ma
         raise click.UsageError("pug learn always learns; to run without learning, use pug run --no-learn")
     if output and not Path(output).resolve().parent.is_dir():  # before the run, not after it
         raise PugError(None, f"cannot write {output}: no such directory {Path(output).parent}")
-    session, result = _execute(scenario, kb_paths, trace_path, plot_path, False, max_cycles, quiet, verbose)
+    # without -o, stdout holds only the learned .pug text: the story goes to stderr
+    story = None if output else sys.stderr
+    session, result = _execute(scenario, kb_paths, trace_path, plot_path, False, max_cycles, quiet, verbose, story)
     if output:
         write_learned(session, Path(output), force=force)
         skills = sum(1 for f in session.kb.learned if type(f).__name__ == "Skill")
-        concepts = len(session.kb.learned) - skills
+        concepts = sum(1 for f in session.kb.learned if type(f).__name__ == "Concept")
         click.echo(f"wrote {_count(skills, 'skill')} and {_count(concepts, 'concept')} to {output}")
     else:
         click.echo(learned_source(session, None), nl=False)

@@ -89,13 +89,14 @@ class KnowledgeBase:
 
         spec = form_of(form)
         text = print_form(form)
-        why = (form.comment or "").splitlines()[0].removeprefix("learned by pug: ") if form.comment else ""
+        comment = getattr(form, "comment", None)  # a learned function carries none
+        why = comment.splitlines()[0].removeprefix("learned by pug: ") if comment else ""
         file = f"learned {spec.keyword} {form.name}" + (f" ({why})" if why else "")
         module, errors = build(read(text, file)[0], file, text)
         if errors or len(module.forms) != 1:  # the printer and reader disagree: a bug, keep the form as given
             return form
         self.sources[file] = text
-        return dataclasses.replace(module.forms[0], comment=form.comment)
+        return dataclasses.replace(module.forms[0], comment=comment) if comment is not None else module.forms[0]
 
     def control_max(self, entity: str, attr: str) -> float | None:
         control = self.controls.get((entity, attr))

@@ -22,7 +22,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from pug.beliefs import BeliefState, instantiate
+from pug.beliefs import BeliefState, bind_all, clamp01, instantiate, match_elements
 from pug.state import Goal, Intention, StateProcessor, goal_of
 
 MAX_DEPTH = 6
@@ -43,9 +43,12 @@ class GoalNode:
     veracity: float
     options: list[IntentionNode] = field(default_factory=list)
     retrieval_failed: bool = False
+    conditions: list[GoalNode] = field(default_factory=list)  # the goal concept's own :conditions (AND)
 
     def executing(self) -> list[Intention]:
         out: list[Intention] = []
+        for sub in self.conditions:
+            out.extend(sub.executing())
         for opt in self.options:
             if opt.executing:
                 out.append(opt.intention)
@@ -58,6 +61,9 @@ class GoalNode:
         pad = "  " * indent
         mark = " (no skill)" if self.retrieval_failed else ""
         out = [f"{pad}{self.goal.text()} v={self.veracity:.3f}{mark}"]
+        for sub in self.conditions:
+            out.append(f"{pad}  AND condition")
+            out.extend(sub.lines(indent + 2))
         for opt in self.options:
             state = "run" if opt.executing else "wait"
             out.append(f"{pad}  AND {opt.intention.text()} affordance={opt.affordance:.3f} [{state}]")
@@ -97,10 +103,26 @@ class TaskPlanner:
         node = GoalNode(goal, v)
         if v >= threshold or goal in path or depth > MAX_DEPTH:
             return node
+        parts = self.parts(goal, state)
+        if parts is not None:
+            # §2.2's AND tree: the goal concept's :conditions are subgoals of their own,
+            # and skills are sought only for what its :veracity still lacks
+            own, conditions = parts
+            inner = (*path, goal)
+            node.conditions = [
+                self.expand(c, state, self.threshold, depth + 1, used, inner, where)
+                for c in conditions
+                if c.veracity(state) < self.threshold
+            ]
+            if own is not None and own >= threshold:
+                return node
+        learner = self.learner if parts is None or parts[0] is not None else None  # nothing to analyse
         candidates = self.retrieve(goal, state, used)
+        if not candidates and parts is not None and learner is None:
+            return node  # the conditions alone make the goal: hand-written skills may serve it too
         if not candidates:
             self._fail(node, goal, where)
-            if self.learner is not None and self.learner(goal, state, used, where):
+            if learner is not None and learner(goal, state, used, where):
                 self.learned = True
             return node
         scored = [(self.processor.skills[i.skill].affordance(i, state), i) for i in candidates]
@@ -116,9 +138,9 @@ class TaskPlanner:
         # No retrieved skill can act here (e.g. a right turn for an object on the left).
         # A skill that could act now beats pursuing another's conditions, so ask the
         # learner first: a retrieval failure too (§4.4's "analogous skill with -").
-        if self.learner is not None:
+        if learner is not None:
             self._fail(node, goal, where)
-            if self.learner(goal, state, used, where):
+            if learner(goal, state, used, where):
                 self.learned = True
                 return node
         # principle 1: pursue the conditions of the first skill that can be helped
@@ -131,11 +153,27 @@ class TaskPlanner:
             fallback = fallback or opt
         if self.learned:
             return node  # a subgoal just learned something: plan again before judging
-        if self.learner is None:
+        if learner is None:
             self._fail(node, goal, where)
         if fallback is not None:
             node.options.append(fallback)
         return node
+
+    def parts(self, goal: Goal, state: BeliefState) -> tuple[float | None, list[Goal]] | None:
+        """For a goal on a concept with :conditions: its own :veracity's value (None when
+        it has none) and its conditions as goals; None for other goals."""
+        cc = self.processor.inference.by_name.get(goal.predicate)
+        if cc is None or goal.negated or not any(c.is_concept for c in cc.conditions):
+            return None
+        env0 = cc.head.match({"id": goal.id}, {})
+        if env0 is None:
+            return None
+        for env in match_elements(cc.elements, state.percepts, env0):
+            env = bind_all(cc.binds, env)
+            own = clamp01(cc.veracity(env)) if cc.veracity is not None else None
+            conditions = [goal_of(c.condition, env) for c in cc.conditions if c.is_concept]
+            return own, conditions
+        return None
 
     def _fail(self, node: GoalNode, goal: Goal, where: str) -> None:
         node.retrieval_failed = True

@@ -41,8 +41,13 @@ GAINED = 1e-12  # a rise smaller than this is rounding, not progress
 TINY = 1e-6  # an affordance this small cannot promise a rise that rounding would show
 
 # domains the learner solves whose learned skills break the promise
+CHAIN = "case 7: a chain's affordance judges the step after next (lookahead), which one step alone may not show"
 PROPERTY_GAPS: dict[str, str] = {
     "two-rooms": "case 5: the wall's ^between/^and links are lost, so both ends' terms are summed",
+    "joint": CHAIN,
+    "reservoir": CHAIN,
+    "bath": "case 6: the tap's affordance judges bath-ready's own :veracity; when its condition"
+    " bath-warm is the lower, a deeper bath does not raise the belief",
 }
 
 

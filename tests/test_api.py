@@ -108,10 +108,10 @@ def test_what_one_agent_learned_serves_the_next(drone_file):
     agent.reset()  # a second episode: the world back at the ground, the learned skill kept
     assert world.altitude == 0.0 and agent.cycle == 0 and agent.episode == 2
     second = agent.run()
-    assert second.achieved and len(kb.learned) == 2
+    assert second.achieved and len(kb.learned) == 4  # a skill, its affordance, its target as two functions
     again = pug.Agent(kb, world=Drone(seed=2), learn=False).run()
     assert again.achieved and again.learned_skills == _skill_names(kb)  # kb's learned forms, none new
-    assert len(kb.learned) == 2  # nothing new
+    assert len(kb.learned) == 4  # nothing new
 
 
 @settings(max_examples=6, deadline=None)

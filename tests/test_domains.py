@@ -28,16 +28,8 @@ NAMES = [p.stem for p in DOMAINS]
 
 # domain -> what the learner on main lacks for it (the case of issue 9)
 LEARNER_GAPS: dict[str, str] = {
-    "two-tanks": "case 5: the pump's ^from/^to links",
-    "tea": "case 6: a target with :conditions and no :veracity",
-    "bath": "case 6: a target's :conditions; processes with :conditions",
     "momentum": "case 7: control -> rate -> level",
-    "joint": "case 7: control -> rate -> level, two goals held together",
     "kiln": "case 2/6/7: heat through a chain, then cool",
-    "reservoir": "case 7: control -> rate -> level",
-    "windscreen": "case 5/6: two wipers of one type with a process each; only one wiper's skill is learned",
-    "oven": "case 6: a target with a negated condition and no :veracity",
-    "shower": "case 5: the tap is not in the affordance's ^id, so the skill runs the cold tap",
 }
 
 
@@ -49,10 +41,6 @@ NEVER_SET: dict[str, list[tuple[str, str]]] = {
     "puck": [("P1", "thrust")],
     "puck-reordered": [("P1", "thrust")],
 }
-
-
-# without -o, `pug learn` prints the run's story on stdout too (issue 9, case 9)
-STDOUT_GAP = "case 9: without -o the story is printed on stdout with the .pug text"
 
 
 def _case_marks(name: str, *extra: str) -> list:
@@ -186,7 +174,7 @@ def test_a_reload_reaches_the_goal_without_learning(domain, learned, tmp_path):
     assert not r.learned_events()
 
 
-@pytest.mark.parametrize("domain", params(STDOUT_GAP))
+@pytest.mark.parametrize("domain", params())
 def test_learned_knowledge_on_stdout_checks_where_it_is_saved(domain, tmp_path, monkeypatch):
     """Case 9: without -o, stdout holds only .pug text (the story goes to stderr), and
     its includes resolve from the current directory."""

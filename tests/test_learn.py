@@ -95,9 +95,10 @@ def test_turn_and_approach_as_in_section_5_3(tmp_path):
 
 def test_avoid_obstacles_as_in_section_5_4(tmp_path):
     """§5.4: after move-to, motion planning predicts a collision with O1 and learns a skill
-    whose target is (not (in-collision-cone ...)) with turn-rate and sign +, then a
-    supporting move skill recursively for that skill's affordance; the robot reaches O4
-    without touching any obstacle."""
+    whose target is (not (in-collision-cone ...)) with turn-rate and sign +, then,
+    recursively for that skill's affordance, the supporting move-rate + (the cone is
+    angular, so moving on takes an obstacle off to one side out of it); the robot
+    reaches O4 without touching any obstacle."""
     session, result, records = run(SCENARIOS / "avoid-obstacles.pug", tmp_path=tmp_path)
     assert result.achieved and result.collisions == 0
     skills = [skill(session, n) for n in result.learned_skills]
@@ -111,7 +112,7 @@ def test_avoid_obstacles_as_in_section_5_4(tmp_path):
     supporting = [
         s for s in skills if not isinstance(s.target, ast.Not) and s.target.type == first_avoid.conditions[0].type
     ]
-    assert supporting and control_of(supporting[0])[0] == "move-rate"
+    assert supporting and control_of(supporting[0]) == ("move-rate", "+")  # "out of the cone more rapidly"
     trace = tmp_path / "trace.jsonl"
     assert min_clearance(trace) > 0.0
 

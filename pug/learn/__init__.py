@@ -24,12 +24,12 @@ from __future__ import annotations
 import dataclasses
 
 from pug import algebra
-from pug.beliefs import BeliefState, CPattern, match_elements
+from pug.beliefs import BeliefState
 from pug.learn.analyse import Choice, choose
 from pug.learn.build import build, skill_name, unique
 from pug.learn.output import HEADER, learned_source, write_learned
-from pug.learn.retrieve import Control, Retrieval, retrieve
-from pug.learn.target import LearningFailure, Target, analyse_target
+from pug.learn.retrieve import Control, Retrieval, applicable, retrieve
+from pug.learn.target import LearningFailure, Target, analyse_target, lookahead
 from pug.memory import KnowledgeBase
 from pug.state import Goal
 from pug.syntax import ast
@@ -45,6 +45,7 @@ __all__ = [
 ]
 
 RETRY_AFTER = 20  # cycles before retrying a goal that could not be learned
+MAX_AHEAD = 2  # steps of lookahead through a chain of processes (control -> rate -> level)
 
 
 class Learner:
@@ -57,7 +58,7 @@ class Learner:
         self._failed: dict[tuple, int] = {}
         self.keys: dict[tuple, str] = {}
         for skill in kb.skills.values():
-            key = skill_key(skill, kb)
+            key = skill_key(skill)
             if key is not None:
                 self.keys.setdefault(key, skill.name)
 
@@ -82,13 +83,17 @@ class Learner:
         if not forms:
             self._failed[attempt] = cycle
             return False
-        for skill, concept in forms:
+        for skill, concept, functions in forms:
             provenance = f"learned by pug: scenario {self.scenario or '?'}, cycle {cycle}, goal {goal.text()} ({where})"
             skill = dataclasses.replace(skill, comment=provenance)
             concept = dataclasses.replace(concept, comment=provenance)
+            for fn in functions:
+                self.kb.learn(fn)
             self.kb.learn(concept)
             self.kb.learn(skill)
             for kind, form in (("concept", concept), ("skill", skill)):
+                # a concept's source carries the functions it introduced, so it reads alone
+                extra = [print_form(f) for f in functions] if kind == "concept" else []
                 if self.trace:
                     self.trace.emit(
                         "learned",
@@ -97,32 +102,45 @@ class Learner:
                         name=form.name,
                         goal=goal.text(),
                         where=where,
-                        source=print_form(form),
+                        source="\n\n".join([*extra, print_form(form)]),
                     )
                 if self.reporter:
                     self.reporter.learned(cycle, kind, form.name, goal, where)
         return True
 
     # ------------------------------------------------------------ the pipeline
-    def acquire(self, goal: Goal, state: BeliefState, exclude: frozenset) -> list[tuple[ast.Skill, ast.Concept]]:
+    def acquire(self, goal: Goal, state: BeliefState, exclude: frozenset) -> list[tuple]:
+        """(skill, affordance concept, new functions) for each control worth a skill."""
         target = analyse_target(self.kb, goal)
         retrieval = retrieve(self.kb, target, goal.text())
+        while not retrieval.controls() and target.ahead < MAX_AHEAD:
+            # a chain: no control changes what the target reads, but drift may carry a
+            # rate some control changes; look one step further ahead (docs/learning.md)
+            drift: dict[str, list[ast.Expr]] = {}
+            for inst in retrieval.instances:
+                for var, delta in inst.increments:
+                    drift.setdefault(var, []).append(delta)
+            deeper = lookahead(target, retrieval.elements, drift, retrieval.taken)
+            if deeper.reads == target.reads:
+                break
+            target, retrieval = deeper, retrieve(self.kb, deeper, goal.text())
         controls = retrieval.controls()
         if not controls:
             raise LearningFailure(f"{goal.text()}: the processes that change it have no control attribute")
-        env = current_env(target, retrieval, goal, state)
-        if env is None:
+        here = _here(self.kb, target, retrieval, goal, state)
+        if here is None or not here[0].instances:
             raise LearningFailure(f"{goal.text()}: its entities are not all perceived, so there is no state to analyse")
+        retrieval, env = here
+        controls = retrieval.controls()
         allowed = [c for c in controls if not _excluded(c, env, exclude)]
         if not allowed:
             taken = ", ".join(sorted({c.attr for c in controls}))
             raise LearningFailure(
                 f"{goal.text()}: the processes that change it are driven by {taken}, already set by the skill this goal serves"
             )
-        learned, reasons, known = [], [], False
-        names = set(self.kb.skills) | set(self.kb.concepts)
+        choices, reasons, known = [], [], False
         for control in allowed:
-            role = _role(control.entity_var, target.head_ids, control.entity_type)
+            role = _role(control.entity_var, target.head_ids, control.entity_type, retrieval.elements)
             base = (target.name, target.negated, role, control.attr)
             signs = {s for s in (1.0, -1.0) if (*base, s) in self.keys}
             choice = choose(self.kb, target, retrieval, control, env, signs)
@@ -132,11 +150,21 @@ class Learner:
                 else:
                     reasons.append(f"^{control.attr}: {choice}")
                 continue
+            choices.append((base, choice))
+        if not choices and not known:
+            raise LearningFailure(f"{goal.text()}: no control can raise '{target.name}' ({'; '.join(reasons)})")
+        # what the state calls for: the controls that help now; only when none does
+        # (a closed gate, a turn still needed first) the ones that can help somewhere
+        if any(c.helps_now for _b, c in choices):
+            choices = [(b, c) for b, c in choices if c.helps_now]
+        learned = []
+        names = set(self.kb.skills) | set(self.kb.concepts)
+        functions = target.functions
+        for base, choice in choices:
             skill, concept = self._forms(target, retrieval, choice, names)
             self.keys[(*base, choice.gains.sign)] = skill.name
-            learned.append((skill, concept))
-        if not learned and not known:
-            raise LearningFailure(f"{goal.text()}: no control can raise '{target.name}' ({'; '.join(reasons)})")
+            learned.append((skill, concept, functions))
+            functions = ()
         return learned
 
     def _forms(self, target: Target, retrieval: Retrieval, choice: Choice, names: set[str]):
@@ -145,20 +173,17 @@ class Learner:
         concept_name = unique(f"affords-{name}", names)
         names.add(concept_name)
         skill, concept = build(target, retrieval, choice, name, concept_name)
-        _check(self.kb, skill, concept)
+        _check(self.kb, target.functions, skill, concept)
         return skill, concept
 
 
-def current_env(target: Target, retrieval: Retrieval, goal: Goal, state: BeliefState) -> dict | None:
-    """The merged elements matched in the current state, the goal's ids bound."""
+def _here(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal: Goal, state: BeliefState):
+    """The retrieval restricted to what holds in the current state, and its bindings."""
     ident = goal.id if isinstance(goal.id, tuple) else (goal.id,)
     if len(ident) != len(target.head_ids):
         return None
     env0 = dict(zip(target.head_ids, ident, strict=True))
-    patterns = tuple(CPattern(p) for p in retrieval.elements)
-    for env in match_elements(patterns, state.percepts, env0):
-        return env
-    return None
+    return applicable(retrieval, target, env0, state, set(kb.concepts))
 
 
 def _excluded(control: Control, env: dict, exclude: frozenset) -> bool:
@@ -166,12 +191,24 @@ def _excluded(control: Control, env: dict, exclude: frozenset) -> bool:
     return (env.get(control.entity_var), control.attr) in exclude or control.attr in exclude
 
 
-def _role(entity_var: str, head_ids, entity_type: str):
-    """Which entity a control belongs to, relative to the target: a head position or a type."""
-    return head_ids.index(entity_var) if entity_var in head_ids else entity_type
+def _role(entity_var: str | None, head_ids, entity_type: str, elements) -> object:
+    """Which entity a control belongs to, relative to the target: a position in the
+    target's ^id, else its type and its links to the target's ids (the pump whose
+    ^from is the tank is not the pump whose ^to is) and its constants (^side left)."""
+    if entity_var in head_ids:
+        return head_ids.index(entity_var)
+    links = set()
+    for p in elements:
+        if p.type == entity_type and p.get("id") == ast.Var(entity_var):
+            for s in p.slots:
+                if s.attr != "id" and isinstance(s.value, ast.Var) and s.value.name in head_ids:
+                    links.add((s.attr, head_ids.index(s.value.name)))
+                elif s.attr != "id" and isinstance(s.value, (ast.Sym, ast.Num, ast.Str)):
+                    links.add((s.attr, str(s.value)))  # the left wiper is not the right one
+    return (entity_type, tuple(sorted(links)))
 
 
-def skill_key(skill: ast.Skill, kb: KnowledgeBase | None = None) -> tuple | None:
+def skill_key(skill: ast.Skill) -> tuple | None:
     """(target, negated, control role, control attribute, sign) of a one-control
     qualitative skill: the identity under which learning never duplicates."""
     if skill.target is None or len(skill.control) != 1:
@@ -184,18 +221,18 @@ def skill_key(skill: ast.Skill, kb: KnowledgeBase | None = None) -> tuple | None
     tp = skill.target.pattern if negated else skill.target
     head_ids = algebra.id_vars(tp.get("id"))
     ent = pattern.get("id")
-    role = _role(ent.name if isinstance(ent, ast.Var) else None, head_ids, pattern.type)
+    role = _role(ent.name if isinstance(ent, ast.Var) else None, head_ids, pattern.type, skill.elements)
     return (tp.type, negated, role, slots[0].attr, 1.0 if slots[0].value.name == "+" else -1.0)
 
 
-def _check(kb: KnowledgeBase, skill: ast.Skill, concept: ast.Concept) -> None:
+def _check(kb: KnowledgeBase, functions, skill: ast.Skill, concept: ast.Concept) -> None:
     """Every learned form passes `pug check` before it is added (a bug here must never
     reach a user's file)."""
     from pug.check import Checker
 
     trial = kb.fork()
-    trial.add(concept)
-    trial.add(skill)
-    errors = Checker(trial, [ast.Module("<learned>", (concept, skill))]).run()
+    for form in (*(f for f in functions if f.name not in kb.functions), concept, skill):
+        trial.add(form)
+    errors = Checker(trial, [ast.Module("<learned>", (*functions, concept, skill))]).run()
     if errors:
         raise LearningFailure(f"internal: a learned form fails checking: {errors[0].message}")

@@ -105,7 +105,7 @@ def choose(
     are about equal (a turn, by symmetry; heating vs cooling) the one that helps more
     in the current state, then +. A sign already learned never blocks the other: that
     one is learned as soon as the state calls for it (it helps now)."""
-    library = FunctionLibrary(kb.functions)
+    library = FunctionLibrary({**kb.functions, **{f.name: f for f in target.functions}})
     box = ranges(kb, target, retrieval, env)
     by_sign: dict[float, tuple[Gains, float, float, float]] = {}
     for sign in (1.0, -1.0):

@@ -75,9 +75,14 @@ def build(
     for b in binds:
         used |= free_vars(b.expr)
     keep = _kept(retrieval.elements, used, target.head_ids, g.control.entity_var)
-    id_value = target.concept.head.get("id")
-    # a process's :conditions weigh only its own term; when that term is the whole of
-    # what the control does, they are the affordance's conditions (docs/learning.md)
+    target_id = target.concept.head.get("id")
+    # the controlled entity joins the ids when the target does not name it: each of two
+    # taps feeding one shower is then an intention of its own, judged by its own affordance
+    ids = target.head_ids if g.control.entity_var in target.head_ids else (*target.head_ids, g.control.entity_var)
+    id_value = target_id if ids == target.head_ids else ast.Tuple(tuple(ast.Var(v) for v in ids))
+    # a process's :conditions weigh only its own term; when that term is all the
+    # control does, they gate the affordance as a whole, and recursion can pursue them
+    # like any gate (docs/learning.md)
     driving = [i for i in retrieval.instances if i.drives(g.control)]
     conditions = driving[0].conditions if len(driving) == 1 else ()
     affordance = ast.Concept(
@@ -87,8 +92,8 @@ def build(
         binds=binds,
         veracity=veracity,
     )
-    target_pattern = ast.Pattern(target.name, (ast.Slot("id", id_value),))
-    head_args = tuple(ast.Var(v) for v in target.head_ids)
+    target_pattern = ast.Pattern(target.name, (ast.Slot("id", target_id),))
+    head_args = tuple(ast.Var(v) for v in ids)
     ids = {_id(p) for p in keep}
     new = ast.Skill(
         head=ast.Head(skill, head_args),

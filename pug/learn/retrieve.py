@@ -43,6 +43,7 @@ class Instance:
     increments: tuple[tuple[str, ast.Expr], ...]  # variable the core reads -> increment
     controls: tuple[tuple[str, Control], ...]  # control variable in the increments -> control
     conditions: tuple[ast.Condition, ...]
+    uses: tuple[int, ...] = ()  # the merged elements this unification stands on
 
     def drives(self, control: Control) -> bool:
         return any(c == control for _v, c in self.controls)
@@ -71,6 +72,7 @@ class _Elements:
             (p.type, {s.attr: s.value for s in p.slots}) for p in patterns
         ]
         self.taken = taken
+        self.own = len(patterns)  # the target's own elements come first
 
     def id_var(self, i: int) -> str | None:
         v = self.items[i][1].get("id")
@@ -146,7 +148,7 @@ def _unify(
     for k, p in enumerate(patterns):
         if k in where:
             continue
-        same = by_type.get(p.type, [])
+        same = [j for j in by_type.get(p.type, []) if j < elements.own]  # never another unification's extra
         if len(same) == 1 and same[0] != index and same[0] not in where.values():
             where[k] = same[0]
     for k, p in enumerate(patterns):
@@ -216,12 +218,57 @@ def _unify(
         increments=tuple(sorted(increments.items())),
         controls=tuple(sorted(controls.items())),
         conditions=tuple(algebra.rename_condition(c, renames) for c in process.conditions),
+        uses=tuple(sorted(set(where.values()))),
     )
 
 
+def applicable(
+    retrieval: Retrieval, target: Target, env0: dict, state, concepts: set[str]
+) -> tuple[Retrieval, dict] | None:
+    """The instances that hold in the current state, with the bindings of the elements
+    they stand on. Unifications are alternatives when they differ in links: a pump
+    whose ^from is the goal's tank, or one whose ^to is; only what the state has is
+    kept (the learned skill keeps the link, so it generalises to every such pump).
+    A process driven by no control (drift) whose :conditions do not hold now adds no
+    term: a draught through a shut window does not cool the kettle."""
+    from pug.beliefs import CCondition, CPattern, match_conditions, match_elements
+
+    percepts = state.percepts
+
+    own = list(range(len(target.elements)))
+
+    def match(indices: list[int]) -> dict | None:
+        patterns = tuple(CPattern(retrieval.elements[i]) for i in indices)
+        return next(iter(match_elements(patterns, percepts, env0)), None)
+
+    needed = list(own)
+    env = match(needed)
+    if env is None:
+        return None
+    kept: list[Instance] = []
+    for inst in retrieval.instances:
+        trial = needed + [i for i in inst.uses if i not in needed]
+        found = match(trial)
+        if found is not None and not inst.controls and inst.conditions:
+            conds = tuple(CCondition(c, concepts) for c in inst.conditions)
+            if not any(v > 0.0 for _e, v in match_conditions(conds, state, found)):
+                continue
+        if found is not None:
+            needed, env = trial, found
+            kept.append(inst)
+    elements = tuple(p for i, p in enumerate(retrieval.elements) if i in needed)
+    return Retrieval(elements, tuple(kept), retrieval.taken), env
+
+
 def _linked(patterns, ids, k: int, where: dict[int, int], elements: _Elements) -> int | None:
-    """The element pattern k must be, by a link attribute shared with a unified one."""
+    """The element pattern k must be, by a link attribute shared with a unified one:
+    the target's own elements or this unification's, never another one's extra (the
+    right wiper is not the left one because both name the screen)."""
     me = ids[k]
+
+    def mine_ok(j: int) -> bool:
+        return j < elements.own or j in where.values()
+
     for k2, j2 in where.items():
         other = elements.items[j2][1]
         # the unified pattern links to me: (room ^id ?r) ... (heater ^room ?r) is k2's slot
@@ -231,7 +278,7 @@ def _linked(patterns, ids, k: int, where: dict[int, int], elements: _Elements) -
                 if isinstance(mine, ast.Var):
                     for j, (etype, slots) in enumerate(elements.items):
                         v = slots.get("id")
-                        if etype == patterns[k].type and isinstance(v, ast.Var) and v.name == mine.name:
+                        if etype == patterns[k].type and isinstance(v, ast.Var) and v.name == mine.name and mine_ok(j):
                             return j
         # I link to the unified pattern: my slot holds its id variable
         for slot in patterns[k].slots:
@@ -239,6 +286,6 @@ def _linked(patterns, ids, k: int, where: dict[int, int], elements: _Elements) -
                 target_id = elements.id_var(j2)
                 for j, (etype, slots) in enumerate(elements.items):
                     v = slots.get(slot.attr)
-                    if etype == patterns[k].type and isinstance(v, ast.Var) and v.name == target_id:
+                    if etype == patterns[k].type and isinstance(v, ast.Var) and v.name == target_id and mine_ok(j):
                         return j
     return None

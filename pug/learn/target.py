@@ -32,6 +32,8 @@ class Target:
     elements: tuple[ast.Pattern, ...]
     reads: tuple[tuple[str, int, str], ...]  # (variable, element index, attribute) the core reads
     taken: frozenset[str]  # every variable name T uses: fresh names avoid them
+    functions: tuple[ast.Function, ...] = ()  # T's core and veracity as functions, when new
+    ahead: int = 0  # steps of lookahead folded into the core (chains, see `lookahead`)
 
     @property
     def name(self) -> str:
@@ -51,8 +53,7 @@ def analyse_target(kb: KnowledgeBase, goal: Goal) -> Target:
     if not head_ids:
         raise LearningFailure(f"{goal.text()}: concept '{concept.name}' has no ^id variables in its head")
     full = algebra.inline_binds(concept.veracity, concept.binds)
-    core = algebra.graded_core(full)
-    veracity = algebra.clip01(full)
+    core, veracity, functions = _as_functions(kb, concept.name, algebra.graded_core(full), algebra.clip01(full))
     if goal.negated:
         core = ast.Call("-", (ast.Num(1.0), core))
         veracity = ast.Call("-", (ast.Num(1.0), veracity))
@@ -77,4 +78,53 @@ def analyse_target(kb: KnowledgeBase, goal: Goal) -> Target:
         elements=concept.elements,
         reads=tuple((v, i, a) for v, (i, a) in sorted(reads.items())),
         taken=frozenset(taken),
+        functions=functions,
+    )
+
+
+def _as_functions(kb: KnowledgeBase, name: str, core: ast.Expr, veracity: ast.Expr):
+    """T's graded core and clipped veracity as calls of two functions, ``*T`` and
+    ``*T-v``, over the variables they read: a learned affordance then names its
+    target instead of inlining it, and recursion stays linear in size. Functions
+    already in the knowledge base with the same body are reused."""
+    params = tuple(sorted(free_vars(core) | free_vars(veracity)))
+    calls, new = [], []
+    for fname, body in ((f"*{name}", core), (f"*{name}-v", veracity)):
+        fn = ast.Function(fname, params, body)
+        n = 2
+        while fname in kb.functions and kb.functions[fname] != fn:
+            fname = f"*{name}-{n}" if not fn.name.endswith("-v") else f"*{name}-{n}-v"
+            fn = ast.Function(fname, params, body)
+            n += 1
+        if fname not in kb.functions:
+            new.append(fn)
+        calls.append(ast.Call(fname, tuple(ast.Var(p) for p in params)))
+    return calls[0], calls[1], tuple(new)
+
+
+def lookahead(target: Target, elements: tuple[ast.Pattern, ...], drift: dict[str, list[ast.Expr]], taken) -> Target:
+    """The target one step ahead (paper §7, "deeper lookahead"): its core with every
+    attribute it reads advanced by the increments of the processes that no control
+    drives (`drift`: variable -> increments). A control that changes only a *rate*
+    (a valve's opening, a cart's velocity) then shows in the core: the level the rate
+    moves is read through it. The new core reads the merged `elements`."""
+    mapping = {v: algebra.fold(ast.Call("+", (ast.Var(v), *ds))) for v, ds in drift.items()}
+    core = algebra.fold(algebra.substitute(target.core, mapping))
+    reads: dict[str, tuple[int, str]] = {}
+    for var in sorted(free_vars(core)):
+        for i, p in enumerate(elements):
+            for slot in p.slots:
+                if slot.attr != "id" and isinstance(slot.value, ast.Var) and slot.value.name == var:
+                    reads.setdefault(var, (i, slot.attr))
+    return Target(
+        concept=target.concept,
+        negated=target.negated,
+        head_ids=target.head_ids,
+        core=core,
+        veracity=target.veracity,
+        elements=elements,
+        reads=tuple((v, i, a) for v, (i, a) in sorted(reads.items())),
+        taken=frozenset(taken),
+        functions=target.functions,
+        ahead=target.ahead + 1,
     )

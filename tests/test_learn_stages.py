@@ -1,0 +1,338 @@
+"""Issue 9, case 10: each stage of the learner (pug/learn/) on its own, on small domains
+written here, plus the writing of learned files (case 9)."""
+
+from __future__ import annotations
+
+import itertools
+import json
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from pug.beliefs import Inference
+from pug.cli import main
+from pug.expr import FunctionLibrary, compile_expr
+from pug.learn import Learner
+from pug.learn.analyse import choose, gains, maximise, ranges
+from pug.learn.build import build, skill_name
+from pug.learn.retrieve import applicable, retrieve
+from pug.learn.target import LearningFailure, analyse_target
+from pug.session import bundled
+from pug.state import Goal
+from pug.syntax import ast
+from pug.syntax.loader import load
+
+SCENARIOS = bundled("scenarios")
+
+# A heater that warms the room its ^room names; a second heater on another room.
+HEATERS = """
+(control heater ^power :max 1.0)
+(concept (room-warm ^id ?r)
+  :elements ((room ^id ?r ^temperature ?c))
+  :veracity (cond ((>= ?c 20.0) 1.0) ((<= ?c 10.0) 0.0) (t (/ (- ?c 10.0) 10.0))))
+(process (heating ?h ?r)
+  :elements ({heater} {room})
+  :changes ((room ^id ?r ^temperature (* 1.5 ?p))))
+"""
+HEATER = "(heater ^id ?h ^power ?p ^room ?r)"
+ROOM = "(room ^id ?r ^temperature ?c)"
+HEATER_STATE = {
+    "heater": [{"id": "H1", "room": "K2", "power": 0.0}, {"id": "H2", "room": "K1", "power": 0.0}],
+    "room": [{"id": "K2", "temperature": 12.0}, {"id": "K1", "temperature": 11.0}],
+}
+
+# A lawn watered through a valve that starts shut: the pump's effect is gated.
+SPRINKLER = """
+(control pump ^flow :max 1.0)
+(control valve ^crank :max 1.0)
+(concept (lawn-wet ^id ?g)
+  :elements ((lawn ^id ?g ^moisture ?w))
+  :veracity (cond ((>= ?w 10.0) 1.0) ((<= ?w 0.0) 0.0) (t (/ ?w 10.0))))
+(process (watering ?p ?v ?g)
+  :elements ((pump ^id ?p ^flow ?f) (valve ^id ?v ^opening ?o) (lawn ^id ?g ^moisture ?w))
+  :changes ((lawn ^id ?g ^moisture (* 2.0 ?f ?o))))
+(process (cranking ?v)
+  :elements ((valve ^id ?v ^crank ?k ^opening ?o))
+  :changes ((valve ^id ?v ^opening (* 0.2 ?k (- 1.0 ?o)))))
+"""
+SPRINKLER_STATE = {
+    "pump": [{"id": "P1", "flow": 0.0}],
+    "valve": [{"id": "V1", "opening": 0.0, "crank": 0.0}],
+    "lawn": [{"id": "G1", "moisture": 0.0}],
+}
+
+
+def kb_of(tmp_path: Path, text: str, name: str = "k.pug"):
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return load([path])
+
+
+def state_of(kb, percepts):
+    return Inference(kb).infer(percepts)
+
+
+def pipeline(kb, goal: Goal, percepts):
+    """Stages 1 and 2 and the bindings in the state, as the learner runs them."""
+    target = analyse_target(kb, goal)
+    ids = goal.id if isinstance(goal.id, tuple) else (goal.id,)
+    env0 = dict(zip(target.head_ids, ids, strict=True))
+    here = applicable(retrieve(kb, target, goal.text()), target, env0, state_of(kb, percepts), set(kb.concepts))
+    assert here is not None
+    retrieval, env = here
+    return target, retrieval, env
+
+
+# ---------------------------------------------------------------- 1. target analysis
+
+
+def test_target_core_is_a_named_function_and_negation_flips_it(tmp_path):
+    kb = kb_of(tmp_path, HEATERS.format(heater=HEATER, room=ROOM))
+    t = analyse_target(kb, Goal("room-warm", "K1"))
+    assert [f.name for f in t.functions] == ["*room-warm", "*room-warm-v"]
+    assert t.core == ast.Call("*room-warm", (ast.Var("c"),))
+    assert t.reads == (("c", 0, "temperature"),)
+    n = analyse_target(kb, Goal("room-warm", "K1", negated=True))
+    assert n.core == ast.Call("-", (ast.Num(1.0), t.core))
+
+
+def test_target_without_veracity_fails_clearly(tmp_path):
+    kb = kb_of(
+        tmp_path,
+        "(concept (ready ^id ?k) :conditions ((warm ^id ?k)))\n(concept (warm ^id ?k) :elements ((kettle ^id ?k ^t ?c)) :veracity ?c)\n",
+    )
+    with pytest.raises(LearningFailure, match="has no :veracity"):
+        analyse_target(kb, Goal("ready", "K1"))
+
+
+# ---------------------------------------------------------------- 2. process retrieval
+
+
+@pytest.mark.parametrize("order", list(itertools.permutations([HEATER, ROOM])))
+def test_links_are_kept_whatever_the_order_of_elements(tmp_path, order):
+    """case 5: the heater is tied to the goal's room by its ^room link, in either order."""
+    kb = kb_of(tmp_path, HEATERS.format(heater=order[0], room=order[1]))
+    target, retrieval, env = pipeline(kb, Goal("room-warm", "K1"), HEATER_STATE)
+    [heater] = [p for p in retrieval.elements if p.type == "heater"]
+    assert heater.get("room") == ast.Var("r")
+    assert env[heater.get("id").name] == "H2"  # the heater wired to K1, not the first listed
+    [control] = retrieval.controls()
+    assert (control.entity_type, control.attr) == ("heater", "power")
+
+
+def test_two_entities_of_one_type_keep_their_own_controls(tmp_path):
+    """case 5: a striker pushes a puck toward a mark; all three are discs."""
+    kb = kb_of(
+        tmp_path,
+        """
+(control disc ^push :max 1.0)
+(concept (at ^id (?p ?m))
+  :elements ((disc ^id ?p ^x ?x) (disc ^id ?m ^x ?g))
+  :veracity (cond ((>= (abs (- ?g ?x)) 5.0) 0.0) (t (- 1.0 (/ (abs (- ?g ?x)) 5.0)))))
+(process (strike ?s ?p)
+  :elements ((disc ^id ?s ^push ?f ^touching ?p) (disc ^id ?p ^x ?x))
+  :changes ((disc ^id ?p ^x (* 0.1 ?f))))
+""",
+    )
+    percepts = {
+        "disc": [
+            {"id": "S", "x": 0.0, "push": 0.0, "touching": "P"},
+            {"id": "P", "x": 1.0, "push": 0.0, "touching": "none"},
+            {"id": "M", "x": 4.0, "push": 0.0, "touching": "none"},
+        ]
+    }
+    target, retrieval, env = pipeline(kb, Goal("at", ("P", "M")), percepts)
+    [control] = retrieval.controls()
+    assert env[control.entity_var] == "S"  # the striker's push, not the puck's or the mark's
+    choice = choose(kb, target, retrieval, control, env, set())
+    assert choice.gains.sign == 1.0 and choice.helps_now
+
+
+# ---------------------------------------------------------------- 3. control analysis
+
+
+def test_a_gated_control_is_learned_with_affordance_zero_now(tmp_path):
+    """case 1: the valve is shut, so pumping does nothing now; the expressions show it
+    helps once the valve opens (the cranking process stops at opening 1)."""
+    kb = kb_of(tmp_path, SPRINKLER)
+    target, retrieval, env = pipeline(kb, Goal("lawn-wet", "G1"), SPRINKLER_STATE)
+    box = ranges(kb, target, retrieval, env)
+    [opening] = [p.get("opening").name for p in retrieval.elements if p.type == "valve"]
+    assert box[opening] == (0.0, 1.0)  # from 0 now to cranking's fixed point
+    [control] = retrieval.controls()
+    choice = choose(kb, target, retrieval, control, env, set())
+    assert choice.gains.sign == 1.0 and not choice.helps_now
+    assert choice.umax == pytest.approx(0.2)  # 2 x 1 x 1 of moisture over 10: the largest step
+
+
+def test_a_change_of_variables_gives_the_same_gate(tmp_path):
+    """case 1: the gate written as 1 - slip instead of an opening."""
+    kb = kb_of(
+        tmp_path,
+        SPRINKLER.replace("(* 2.0 ?f ?o)", "(* 2.0 ?f (- 1.0 ?o))").replace("(* 0.2 ?k (- 1.0 ?o))", "(* -0.2 ?k ?o)"),
+    )
+    state = {**SPRINKLER_STATE, "valve": [{"id": "V1", "opening": 1.0, "crank": 0.0}]}
+    target, retrieval, env = pipeline(kb, Goal("lawn-wet", "G1"), state)
+    [control] = retrieval.controls()
+    choice = choose(kb, target, retrieval, control, env, set())
+    assert choice.gains.sign == 1.0 and not choice.helps_now and choice.umax == pytest.approx(0.2)
+
+
+def test_umax_does_not_depend_on_where_learning_happens(tmp_path):
+    """case 3: the left turn learned with the target 5 degrees off and 90 degrees off
+    gets the same bound (it used to be ten times smaller at 5 degrees)."""
+    kb = load([bundled("kb/rover.pug")])
+    learner = Learner(kb)
+    move = Goal("robot-at", ("R1", "O1"))
+    facing = {
+        "robot": [{"id": "R1", "radius": 0.15, "fuel": 50.0, "move-rate": 0.0, "turn-rate": 0.0}],
+        "object": [{"id": "O1", "type": "target", "radius": 0.4, "distance": 3.0, "angle": 0.0}],
+    }
+    learner.learn(move, state_of(kb, facing), frozenset(), "task-planning", 0)
+    [affords] = [c for c in kb.concepts if c.startswith("affords-move")]
+    bounds = []
+    for angle in (-5.0, -90.0):
+        at = {**facing, "object": [{**facing["object"][0], "angle": angle}]}
+        goal = Goal(affords, ("R1", "O1"))
+        target, retrieval, env = pipeline(kb, goal, at)
+        turn = next(c for c in retrieval.controls() if c.attr == "turn-rate")
+        choice = choose(kb, target, retrieval, turn, env, set())
+        assert choice.gains.sign == -1.0  # the object is on the left
+        bounds.append(choice.umax)
+    assert bounds[0] == pytest.approx(bounds[1], rel=1e-3)
+
+
+def test_signs_come_from_the_state_and_one_never_blocks_the_other(tmp_path):
+    """case 2: a rudder; the helpful sign depends on which side the course lies."""
+    kb = kb_of(
+        tmp_path,
+        """
+(control boat ^rudder :max 2.0)
+(concept (on-course ^id ?b)
+  :elements ((boat ^id ?b ^heading ?h ^course ?k))
+  :veracity (cond ((>= (abs (- ?h ?k)) 90.0) 0.0) (t (- 1.0 (/ (abs (- ?h ?k)) 90.0)))))
+(process (steer ?b)
+  :elements ((boat ^id ?b ^rudder ?u ^heading ?h))
+  :changes ((boat ^id ?b ^heading ?u)))
+""",
+    )
+    learner = Learner(kb)
+    goal = Goal("on-course", "B1")
+    signs = []
+    for heading in (10.0, -10.0):
+        percepts = {"boat": [{"id": "B1", "heading": heading, "course": 0.0, "rudder": 0.0}]}
+        assert learner.learn(goal, state_of(kb, percepts), frozenset(), "task-planning", 0)
+        signs.append(kb.learned[-1].control[0].slots[1].value.name)
+    assert signs == ["-", "+"]
+
+
+def test_maximise_finds_an_interior_peak():
+    fn = compile_expr(
+        ast.Call("-", (ast.Num(0.0), ast.Call("*", (ast.Call("-", (ast.Var("x"), ast.Num(3.3))),) * 2))),
+        FunctionLibrary({}),
+    )
+    assert maximise(fn, {"x": (-50.0, 50.0)}, {"x": 0.0}) == pytest.approx(0.0, abs=1e-9)
+
+
+# ---------------------------------------------------------------- 4-5. skill and affordance
+
+
+def test_fresh_names_never_capture_the_users_variables(tmp_path):
+    """case 9: the target already uses ?now, ?next and ?gain."""
+    kb = kb_of(
+        tmp_path,
+        """
+(control tap ^flow :max 1.0)
+(concept (full ^id ?t)
+  :elements ((tub ^id ?t ^level ?now ^next ?next))
+  :binds ((?gain (/ ?now 10.0)))
+  :veracity (cond ((>= ?gain 1.0) 1.0) ((<= ?gain 0.0) 0.0) (t ?gain)))
+(process (fill ?p ?t)
+  :elements ((tap ^id ?p ^flow ?f) (tub ^id ?t ^level ?now))
+  :changes ((tub ^id ?t ^level (* 1.0 ?f))))
+""",
+    )
+    percepts = {"tap": [{"id": "P", "flow": 0.0}], "tub": [{"id": "T", "level": 2.0, "next": 0.0}]}
+    target, retrieval, env = pipeline(kb, Goal("full", "T"), percepts)
+    [control] = retrieval.controls()
+    choice = choose(kb, target, retrieval, control, env, set())
+    skill, concept = build(target, retrieval, choice, skill_name(choice, target, set()), "affords-x")
+    names = [b.var for b in concept.binds]
+    assert names == ["now2", "next2", "full", "gain2", "best"]
+    assert skill.name == "flow-plus-to-full"
+
+
+def test_the_skill_keeps_the_link_to_its_room(tmp_path):
+    kb = kb_of(tmp_path, HEATERS.format(heater=HEATER, room=ROOM))
+    target, retrieval, env = pipeline(kb, Goal("room-warm", "K1"), HEATER_STATE)
+    [control] = retrieval.controls()
+    choice = choose(kb, target, retrieval, control, env, set())
+    skill, concept = build(target, retrieval, choice, "power-plus-to-room-warm", "affords-power-plus-to-room-warm")
+    for form in (skill, concept):
+        [heater] = [p for p in form.elements if p.type == "heater"]
+        assert heater.get("room") == ast.Var("r")
+
+
+def test_gains_use_the_executed_step(tmp_path):
+    """case 4: ?next reads the target's veracity (the step S x M x (1 - V))."""
+    kb = kb_of(tmp_path, HEATERS.format(heater=HEATER, room=ROOM))
+    target, retrieval, env = pipeline(kb, Goal("room-warm", "K1"), HEATER_STATE)
+    g = gains(target, retrieval, retrieval.controls()[0], 1.0)
+    from pug.expr import calls
+
+    assert "*room-warm-v" in calls(g.exec_next) and "*room-warm-v" not in calls(g.full_next)
+
+
+# ---------------------------------------------------------------- writing learned files (case 9)
+
+
+def test_stdout_holds_only_pug_text(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    r = CliRunner().invoke(main, ["learn", str(SCENARIOS / "approach.pug")])
+    assert r.exit_code == 0
+    assert "cycle    0" not in r.stdout and "cycle    0  learned skill" in r.stderr
+    Path("out.pug").write_text(r.stdout)
+    assert CliRunner().invoke(main, ["check", "out.pug"]).exit_code == 0  # includes resolve from the cwd
+
+
+def test_output_that_is_also_a_kb_is_merged(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    runner = CliRunner()
+    assert runner.invoke(main, ["learn", str(SCENARIOS / "turn-and-approach.pug"), "-o", "L.pug", "-q"]).exit_code == 0
+    left = tmp_path / "left.pug"
+    left.write_text(
+        (SCENARIOS / "turn-and-approach.pug")
+        .read_text()
+        .replace("../kb/rover.pug", str(bundled("kb/rover.pug")))
+        .replace("^heading 90.0", "^heading -90.0")
+    )
+    r = runner.invoke(main, ["learn", str(left), "--kb", "L.pug", "-o", "L.pug", "-q", "--trace", "t.jsonl"])
+    assert r.exit_code == 0, r.output
+    text = Path("L.pug").read_text()
+    new = [
+        json.loads(x)["name"] for x in Path("t.jsonl").read_text().splitlines() if json.loads(x)["type"] == "learned"
+    ]
+    assert new and all(f"({'skill' if not n.startswith('affords') else 'concept'} ({n}" in text for n in new)
+    assert text.count("(skill ") == 3  # the two it held and the new left turn
+    assert runner.invoke(main, ["check", "L.pug"]).exit_code == 0
+
+
+def test_a_one_file_domain_is_included_so_the_learned_file_checks_alone(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    domain = tmp_path / "lawn.pug"
+    domain.write_text(
+        SPRINKLER
+        + """
+(scenario water :world process
+  :entities ((pump ^id P1) (valve ^id V1 ^opening 0.0) (lawn ^id G1 ^moisture 0.0))
+  :goals ((lawn-wet ^id G1)) :max-cycles 200)
+"""
+    )
+    runner = CliRunner()
+    r = runner.invoke(main, ["learn", str(domain), "-o", "out/L.pug", "-q"]) if Path("out").mkdir() is None else None
+    assert r.exit_code == 0, r.output
+    assert '(include "../lawn.pug")' in Path("out/L.pug").read_text()
+    assert runner.invoke(main, ["check", "out/L.pug"]).exit_code == 0
+    r = runner.invoke(main, ["run", str(domain), "--kb", "out/L.pug", "--no-learn", "-q"])
+    assert r.exit_code == 0
