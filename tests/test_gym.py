@@ -240,3 +240,32 @@ def test_actions_are_clipped_to_the_declared_max(actions):
 
 
 ENVS: dict = {}  # built once for the property test's examples
+
+
+class Dot(gymnasium.Env):
+    """A user's own env, registered nowhere: a point driven by a 2-D velocity."""
+
+    observation_space = gymnasium.spaces.Box(-10.0, 10.0, (2,), np.float64)
+    action_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.p = self.np_random.uniform(-1.0, 1.0, 2)
+        return self.p.copy(), {}
+
+    def step(self, action):
+        self.p = self.p + 0.1 * np.clip(action, -1.0, 1.0)
+        return self.p.copy(), 0.0, False, False, {}
+
+
+@pytest.mark.slow  # 5-10 s each: printing the big learned forms (the learner's trace records) dominates
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_any_env_with_a_box_action_space_is_learned_from_scratch(seed):
+    kb = pug.load(HERE / "gym" / "dot.pug")
+    env = Dot()
+    agent = pug.Agent(kb, world=pug.gym.env_world(kb, env, seed=seed))
+    result = agent.run()
+    assert result.achieved and result.cycles < 200  # from about 4 away at 0.1 a step
+    assert np.hypot(*(env.p - [3.0, -2.0])) <= 0.05 + 1e-9  # dot-at at 0.99: within 0.05
+    source = agent.learned_source()
+    assert "^vx" in source and "^vy" in source  # a skill for each control
