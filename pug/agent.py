@@ -213,9 +213,9 @@ class Agent:
         self._emit_cycle(state, controls, intentions, affordances)
         if traced:
             self._emit_plan(state, trees, planned, intentions, contributions)
-        stop, notices = r.stops.observe(
-            cycle, intentions, controls, contributions, sum(g.veracity(state) for g in self.goals), self.world.truth()
-        )
+        targets = {g for g in self.goals} | {i.target for i in intentions}
+        progress = sum(g.veracity(state) for g in targets)
+        stop, notices = r.stops.observe(cycle, intentions, controls, contributions, progress, self.world.truth())
         for cancel in notices:
             self.bus.emit("cancel", cycle=cycle, **cancel.record(), text=cancel.text())
         if stop is not None:

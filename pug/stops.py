@@ -4,9 +4,14 @@ Two rules, checked once a cycle after the controls are computed:
 
 * **Cancelling controls.** Two intentions drive one control attribute in opposite
   directions and take away more than half of each other's effect (|sum| <= CANCEL_RATIO
-  x the larger contribution). When that has held for CANCEL_CYCLES cycles in a row and
-  the goals' summed veracity has not risen by PROGRESS over those cycles, nothing will
-  change it: the planners see (nearly) the same state and choose the same intentions.
+  x the larger contribution). When that has held for CANCEL_CYCLES cycles in a row, no
+  other control is acting (every attribute with a non-zero value is one that cancels:
+  a turn while the moves cancel is progress of another kind, e.g. a robot backing off to
+  turn), the same intentions ran throughout, and the veracities of the goals and of the
+  running intentions' targets, summed, have moved by less than PROGRESS over those
+  cycles (one goal's gain is the other's loss: the sum stands still), nothing will
+  change it: the planners see (nearly) the same state and choose the same
+  intentions.
   The stop names the attribute, the intentions with their contributions, and the cycle
   the cancelling began. A cancellation that lasts NOTICE_CYCLES is told in the story
   even when the goals still progress (e.g. two turns cancel while the robot moves on).
@@ -24,7 +29,11 @@ from dataclasses import dataclass, field
 CANCEL_CYCLES = 8
 NOTICE_CYCLES = 3
 CANCEL_RATIO = 0.5
-PROGRESS = 1e-3
+# Summed veracity gained over CANCEL_CYCLES below which nothing progresses. Far below the
+# motion planner's own stall test (motion.STALL over a whole horizon), so a planner that
+# re-plans when its committed set stalls always gets its chance first: controls that
+# cancel while the robot creeps on, ever more slowly, are the planner's to resolve.
+PROGRESS = 1e-6
 STUCK_CYCLES = 25
 ZERO = 1e-9
 
@@ -78,19 +87,27 @@ class StopWatch:
     last_truth: dict | None = None
     since: dict[Key, int] = field(default_factory=dict)  # cancelling key -> first cycle
     noticed: set = field(default_factory=set)
-    progress: deque = field(default_factory=lambda: deque(maxlen=CANCEL_CYCLES))  # the goals' summed veracity
+    progress: deque = field(default_factory=lambda: deque(maxlen=CANCEL_CYCLES))  # summed veracities
+    running: frozenset = frozenset()  # the intentions the progress window was measured under
 
     def observe(
         self, cycle: int, intentions: list, controls: dict, contributions: Contributions, progress: float, truth
     ) -> tuple[Stop | None, list[Cancel]]:
-        """Returns the stop (if the run must end) and cancellations to tell now."""
+        """Returns the stop (if the run must end) and cancellations to tell now.
+        `progress`: the goals' and the running intentions' targets' veracities, summed."""
         now = cancelling(contributions)
         for key in list(self.since):
             if key not in now:
                 del self.since[key]
                 self.noticed.discard(key)
+        running = frozenset(intentions)
+        if running != self.running:
+            self.running = running
+            self.progress.clear()  # a sum over other targets: not comparable
         self.progress.append(progress)
-        gained = progress - self.progress[0]  # over the last CANCEL_CYCLES cycles
+        gained = progress - self.progress[0]
+        window = len(self.progress) == CANCEL_CYCLES
+        acting = any(abs(v) > ZERO for key, v in controls.items() if key not in now)
         notices = []
         stop = None
         for key, parts in now.items():
@@ -100,7 +117,7 @@ class StopWatch:
             if lasted >= NOTICE_CYCLES and key not in self.noticed:
                 self.noticed.add(key)
                 notices.append(cancel)
-            if stop is None and lasted >= CANCEL_CYCLES and gained <= PROGRESS:
+            if stop is None and lasted >= CANCEL_CYCLES and window and not acting and abs(gained) <= PROGRESS:
                 stop = Stop(f"stuck: controls cancel — {cancel.text()}", {"kind": "cancel", **cancel.record()})
         if stop is not None:
             return stop, notices

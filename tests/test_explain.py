@@ -172,6 +172,28 @@ def test_cancelling_means_opposite_signs_that_take_away_most_of_each_other(parts
         assert abs(sum(values)) > CANCEL_RATIO * max(abs(v) for v in values)
 
 
+def _watch(cycles, *, turn=0.0, progress=lambda c: 1.0):
+    """Feed a StopWatch `cycles` cycles of two moves that cancel; the stop (or None)."""
+    from pug.stops import StopWatch
+
+    watch = StopWatch()
+    parts = {("R1", "move-rate"): [("(a)", 0.05), ("(b)", -0.04)]}
+    for c in range(cycles):
+        controls = {("R1", "move-rate"): 0.01, ("R1", "turn-rate"): turn}
+        stop, _notices = watch.observe(c, ["(a)", "(b)"], controls, parts, progress(c), {"R1": {"x": c}})
+        if stop is not None:
+            return c, stop
+    return None
+
+
+def test_cancelling_stops_only_when_nothing_else_moves():
+    cycle, stop = _watch(50)
+    assert cycle == CANCEL_CYCLES - 1 and stop.cause["kind"] == "cancel" and stop.cause["since"] == 0
+    assert _watch(50, turn=1.5) is None  # a turn while the moves cancel: progress of another kind
+    assert _watch(50, progress=lambda c: 0.5 + 0.001 * c) is None  # the goals still creep on
+    assert _watch(50, progress=lambda c: 0.5 - 0.001 * c) is None  # or fall: the planner will react
+
+
 def test_cancelling_controls_stop_the_run_within_a_few_cycles_and_are_named(pug_cli, tmp_path):
     trace = tmp_path / "t.jsonl"
     ran = pug_cli("run", CANCEL, "--no-learn", "--trace", trace, "--trace-level", "plans")
