@@ -428,3 +428,23 @@ def test_one_broken_form_never_hides_the_others(forms, data):
     expected = [read(f)[0][0] for i, f in enumerate(forms) if i != k]
     assert list(result.items) == expected
     assert len(result.dropped) == 1
+
+
+def test_a_fault_inside_a_learned_form_names_the_form_and_its_goal():
+    """Learned forms have no file; the knowledge base positions each in its own printed
+    text, so a runtime fault points into it and names what was learned, for which goal."""
+    import dataclasses
+
+    from pug.expr import FunctionLibrary, compile_expr
+    from pug.memory import KnowledgeBase
+
+    (concept,) = parse_text("(concept (c ^id ?r) :elements ((robot ^id ?r ^d ?d)) :veracity (/ 1.0 ?d))").forms
+    concept = dataclasses.replace(concept, span=None, comment="learned by pug: scenario s, cycle 3, goal (g ^id R1)")
+    kb = KnowledgeBase()
+    stored = kb.learn(concept)
+    assert stored == concept and kb.concepts["c"] is stored and stored.comment == concept.comment
+    with pytest.raises(PugError) as info:
+        compile_expr(stored.veracity, FunctionLibrary({}))({"d": 0.0, "r": "R1"})
+    shown = info.value.render(kb.sources)
+    assert shown.startswith("learned concept c (scenario s, cycle 3, goal (g ^id R1)):4:13: error: division by zero")
+    assert "  :veracity (/ 1.0 ?d))" in shown
