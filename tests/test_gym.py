@@ -258,7 +258,6 @@ class Dot(gymnasium.Env):
         return self.p.copy(), 0.0, False, False, {}
 
 
-@pytest.mark.slow  # 5-10 s each: printing the big learned forms (the learner's trace records) dominates
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_any_env_with_a_box_action_space_is_learned_from_scratch(seed):
     kb = pug.load(HERE / "gym" / "dot.pug")
