@@ -165,8 +165,8 @@ def test_every_document_with_commands_has_examples_found():
     assert any(e.kind == "console" and "fast" in e.directives for e in ALL)
 
 
-# docs/learning.md is the learner's, who are taking its machine paths out
-IN_PROGRESS = {"learning.md": "machine paths being removed by the learner's session"}
+# documents still being rid of machine paths (none now)
+IN_PROGRESS: dict[str, str] = {}
 
 
 @pytest.mark.parametrize(

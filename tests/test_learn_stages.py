@@ -245,15 +245,15 @@ def test_fresh_names_never_capture_the_users_variables(tmp_path):
         """
 (control tap ^flow :max 1.0)
 (concept (full ^id ?t)
-  :elements ((tub ^id ?t ^level ?now ^next ?next))
-  :binds ((?gain (/ ?now 10.0)))
-  :veracity (cond ((>= ?gain 1.0) 1.0) ((<= ?gain 0.0) 0.0) (t ?gain)))
+  :elements ((tub ^id ?t ^level ?now ^next ?next ^gain ?gain))
+  :binds ((?u (/ ?now 10.0)))
+  :veracity (cond ((>= ?u 1.0) 1.0) ((<= ?u 0.0) 0.0) (t ?u)))
 (process (fill ?p ?t)
   :elements ((tap ^id ?p ^flow ?f) (tub ^id ?t ^level ?now))
   :changes ((tub ^id ?t ^level (* 1.0 ?f))))
 """,
     )
-    percepts = {"tap": [{"id": "P", "flow": 0.0}], "tub": [{"id": "T", "level": 2.0, "next": 0.0}]}
+    percepts = {"tap": [{"id": "P", "flow": 0.0}], "tub": [{"id": "T", "level": 2.0, "next": 0.0, "gain": 0.0}]}
     target, retrieval, env = pipeline(kb, Goal("full", "T"), percepts)
     [control] = retrieval.controls()
     choice = choose(kb, target, retrieval, control, env, set())

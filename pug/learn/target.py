@@ -31,7 +31,7 @@ class Target:
     veracity: ast.Expr  # the veracity V the skill's control step (1 - V) reads, clipped to [0, 1]
     elements: tuple[ast.Pattern, ...]
     reads: tuple[tuple[str, int, str], ...]  # (variable, element index, attribute) the core reads
-    taken: frozenset[str]  # every variable name T uses: fresh names avoid them
+    taken: frozenset[str]  # the variables of T's head and elements: fresh names avoid them
     functions: tuple[ast.Function, ...] = ()  # T's core and veracity as functions, when new
     ahead: int = 0  # steps of lookahead folded into the core (chains, see `lookahead`)
 
@@ -65,10 +65,9 @@ def analyse_target(kb: KnowledgeBase, goal: Goal) -> Target:
                     reads.setdefault(var, (i, slot.attr))
     if not reads:
         raise LearningFailure(f"{goal.text()}: the veracity of '{concept.name}' reads no attribute of its elements")
-    taken = set()
+    taken = set()  # T's binds are inlined into its functions, so only element variables stay
     for p in (concept.head, *concept.elements):
         taken |= set(algebra.pattern_vars(p))
-    taken |= {b.var for b in concept.binds}
     return Target(
         concept=concept,
         negated=goal.negated,
