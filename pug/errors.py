@@ -82,7 +82,9 @@ class PugErrors(PugError):
         self.errors = errors
 
     def __str__(self) -> str:
-        return "\n".join(f"{e.span or 'unknown location'}: error: {e.message}" for e in self.errors)
+        return "\n".join(
+            f"{e.span}: {e.severity}: {e.message}" if e.span else f"pug: {e.severity}: {e.message}" for e in self.errors
+        )
 
     def render(self, sources: dict[str, str] | None = None) -> str:
         return "\n".join(e.render(sources) for e in self.errors)
