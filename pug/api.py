@@ -18,11 +18,11 @@ from pathlib import Path
 
 from pug.agent import Agent as _Agent
 from pug.agent import CycleRecord, RunResult
-from pug.errors import PugError, PugErrors, Span
+from pug.errors import PugError, Span
 from pug.events import Bus
 from pug.memory import KnowledgeBase
 from pug.syntax import ast
-from pug.syntax.loader import Loader
+from pug.syntax.loader import load as _load
 from pug.trace import Trace
 from pug.worlds import WORLDS
 from pug.worlds.base import WorldEvent
@@ -35,12 +35,7 @@ def load(*paths: str | Path) -> KnowledgeBase:
     includes. Raises PugError (a PugErrors holding every error found)."""
     if not paths:
         raise PugError(None, "pug.load needs at least one .pug file")
-    loader = Loader()
-    for path in paths:
-        loader.load(path)
-    if loader.errors:
-        raise PugErrors(loader.errors)
-    return loader.kb
+    return _load(paths)
 
 
 class Agent:
