@@ -53,6 +53,7 @@ class BeliefState:
     percepts: Percepts
     beliefs: dict[str, dict[object, Belief]] = field(default_factory=dict)
     layer: Layer | None = None  # the specialised code that inferred it (its entities' layout)
+    valued: list[Belief] | None = None  # its beliefs with a utility, once a simulator asked
 
     def get(self, predicate: str, ident: object) -> Belief | None:
         table = self.beliefs.get(predicate)

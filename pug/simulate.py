@@ -121,15 +121,18 @@ class Simulator:
         utility = 0.0
         negatives: list[tuple[int, Belief]] = []
         for t, current in enumerate(states):
-            beliefs = current.beliefs
+            valued = current.valued
+            if valued is None:  # a reused state is judged again: find its valued beliefs once
+                beliefs = current.beliefs
+                valued = current.valued = [
+                    b for name in self.valued for b in beliefs.get(name, {}).values() if b.utility
+                ]
             now = 0.0
-            for name in self.valued:
-                for b in beliefs.get(name, {}).values():
-                    if b.utility:
-                        utility += b.utility
-                        now += b.utility
-                        if b.utility < 0.0:
-                            negatives.append((t, b))
+            for b in valued:
+                utility += b.utility
+                now += b.utility
+                if b.utility < 0.0:
+                    negatives.append((t, b))
             if goals and all(g.veracity(current) >= threshold for g in goals):
                 # achieved: the rest of the horizon would hold the same value
                 utility += (h - t - 1) * now
