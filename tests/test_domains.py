@@ -190,22 +190,64 @@ def test_learned_knowledge_on_stdout_checks_where_it_is_saved(domain, tmp_path, 
 # ---------------------------------------------------------------- incremental and order-free
 
 
-def test_a_skill_for_one_sign_never_blocks_the_other(learned, tmp_path):
-    """Case 2: with what was learned for a room too cold loaded, a room too hot learns
-    the other sign (and reuses nothing that would heat it further)."""
-    base = HERE / "thermostat-heat.pug"
-    outcome, out = learned(base)
-    assert _reached(outcome), "learning did not reach the goal"
+def _too_hot(tmp_path: Path) -> Path:
+    """thermostat-heat's domain with the room starting too hot instead."""
     hot = tmp_path / "too-hot.pug"
     hot.write_text(
-        f'(include "{base}")\n(scenario too-hot :world process\n'
+        f'(include "{HERE / "thermostat-heat.pug"}")\n(scenario too-hot :world process\n'
         "  :entities ((room ^id K1 ^temperature 28.0 ^outside 8.0) (heat-pump ^id H1 ^room K1))\n"
         "  :goals ((comfortable ^id K1)) :threshold 0.9 :max-cycles 200)\n"
     )
-    r = pug("learn", hot, "--kb", out, "-o", tmp_path / "more.pug", "-q", trace=tmp_path / "t.jsonl")
+    return hot
+
+
+def test_a_skill_for_one_sign_never_blocks_the_other(learned, tmp_path):
+    """Case 2: with what was learned for a room too cold loaded, a room too hot learns
+    the other sign (and reuses nothing that would heat it further)."""
+    outcome, out = learned(HERE / "thermostat-heat.pug")
+    assert _reached(outcome), "learning did not reach the goal"
+    r = pug("learn", _too_hot(tmp_path), "--kb", out, "-o", tmp_path / "more.pug", "-q", trace=tmp_path / "t.jsonl")
     assert _reached(r), (r.output, r.summary)
     skills = [e for e in r.learned_events() if e["kind"] == "skill"]
     assert skills and all("^power -" in e["source"] for e in skills), [e["source"] for e in skills]
+
+
+INCLUDED_DOMAIN_GAP = (
+    "learner: case 9: a scenario file that includes a one-file domain learns a file with no include at all"
+)
+
+
+@pytest.mark.xfail(reason=INCLUDED_DOMAIN_GAP, strict=True)
+def test_a_scenario_that_includes_a_domain_learns_a_file_that_checks(tmp_path):
+    """Case 9: a user's own scenario beside a one-file domain (including it): the learned
+    file includes what it builds on and passes `pug check` alone."""
+    out = tmp_path / "learned.pug"
+    r = pug("learn", _too_hot(tmp_path), "-o", out, "-q")
+    assert r.code == 0, r.output
+    checked = pug("check", out)
+    assert checked.code == 0, checked.output
+
+
+@pytest.mark.xfail(reason=INCLUDED_DOMAIN_GAP, strict=True)
+def test_learning_into_the_file_it_reads_never_loses_a_form(learned, tmp_path):
+    """Case 9: `-o` naming a file that is also a `--kb` merges (both signs' skills, and
+    the file checks) or refuses (exit 2, the file untouched); it never loses a form."""
+    outcome, out = learned(HERE / "thermostat-heat.pug")
+    assert _reached(outcome), "learning did not reach the goal"
+    mine = tmp_path / "mine.pug"
+    mine.write_text(out.read_text(encoding="utf-8").replace(str(out.parent), str(tmp_path)), encoding="utf-8")
+    before = mine.read_text(encoding="utf-8")
+    assert pug("check", mine).code == 0
+    r = pug("learn", _too_hot(tmp_path), "--kb", mine, "-o", mine, "-q")
+    after = mine.read_text(encoding="utf-8")
+    if r.code == 2:
+        assert after == before, "refused, yet the file changed"
+        return
+    assert r.code == 0, r.output
+    assert "^power +" in after and "^power -" in after
+    assert after.count("(skill ") == before.count("(skill ") + 1
+    checked = pug("check", mine)
+    assert checked.code == 0, checked.output
 
 
 REORDERED = [(HERE / p.name.replace("-reordered", ""), p) for p in DOMAINS if p.stem.endswith("-reordered")]
