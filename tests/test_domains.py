@@ -13,7 +13,10 @@ issue 9 it needs: when the learner starts passing one, the mark must go.
 from __future__ import annotations
 
 import json
+import os
 import re
+import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -172,6 +175,37 @@ def test_a_reload_reaches_the_goal_without_learning(domain, learned, tmp_path):
     r = pug("run", domain, "--kb", out, "--no-learn", "-q", trace=tmp_path / "t.jsonl")
     assert _reached(r), (r.output, r.summary)
     assert not r.learned_events()
+
+
+def _forms_only(text: str) -> list[str]:
+    """The learned forms, without comments and includes (which name where it was run)."""
+    return [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith((";", "(include"))]
+
+
+@pytest.mark.parametrize("domain", params())
+def test_learning_again_writes_the_same_forms(domain, learned, tmp_path):
+    """Learning is deterministic and keeps nothing from one run to the next: the same
+    domain learned again in this process gives the same forms."""
+    outcome, out = learned(domain)
+    assert _reached(outcome), "learning did not reach the goal"
+    again = tmp_path / "again.pug"
+    r = pug("learn", domain, "-o", again, "-q")
+    assert r.code == 0, r.output
+    assert _forms_only(again.read_text(encoding="utf-8")) == _forms_only(out.read_text(encoding="utf-8"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("domain", params())
+def test_learning_in_another_process_writes_the_same_forms(domain, learned, tmp_path):
+    """... and does not hang on the order of sets: another process, another hash seed."""
+    outcome, out = learned(domain)
+    assert _reached(outcome), "learning did not reach the goal"
+    again = tmp_path / "again.pug"
+    env = {**os.environ, "PYTHONHASHSEED": "12345"}
+    cmd = [sys.executable, "-m", "pug.cli", "learn", str(domain), "-o", str(again), "-q"]
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert _forms_only(again.read_text(encoding="utf-8")) == _forms_only(out.read_text(encoding="utf-8"))
 
 
 @pytest.mark.parametrize("domain", params())
