@@ -252,6 +252,7 @@ class _Gen:
         self.library = library
         self.consts: dict[str, object] = {}
         self.params = {p: f"_p{i}" for i, p in enumerate(local_params)}
+        self.temps = 0
 
     def const(self, value: object) -> str:
         name = f"_k{len(self.consts)}"
@@ -304,6 +305,13 @@ class _Gen:
             return f"(not {args[0]})"
         if op == "if":
             return f"(({args[1]}) if ({args[0]}) else ({args[2]}))"
+        if op in ("min", "max") and len(args) == 2:
+            # inlined: max(a, b) is b if b > a else a (min: b if b < a else a), each
+            # argument evaluated once, in order, into a temporary
+            self.temps += 2
+            a, b = f"_t{self.temps - 1}", f"_t{self.temps}"
+            test = "<" if op == "max" else ">"
+            return f"({b} if ({a} := {args[0]}) {test} ({b} := {args[1]}) else {a})"
         if op in _DEGREES and len(args) == 1:
             # inlined: math.radians(a) is a * (pi / 180) exactly, math.degrees(r) r * (180 / pi)
             fn, into = _DEGREES[op]
