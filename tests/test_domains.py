@@ -114,8 +114,9 @@ def test_there_are_enough_domains_covering_every_case():
     covered: dict[int, list[str]] = {}
     for path in DOMAINS:
         head = path.read_text(encoding="utf-8").split("\n\n", 1)[0]
-        assert head.startswith(";;; Issue 9, case"), f"{path.name}: no header naming its case"
-        for case in re.findall(r"case (\d)", head):
+        cases = re.findall(r"case (\d)", head)
+        assert head.startswith(";;; Issue 9, case") and cases, f"{path.name}: no header naming its case"
+        for case in cases:
             covered.setdefault(int(case), []).append(path.stem)
     assert set(range(1, 8)) <= set(covered), covered
     assert set(LEARNER_GAPS) <= set(NAMES)
