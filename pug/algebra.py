@@ -15,6 +15,7 @@ import math
 from collections.abc import Mapping
 
 from pug.expr import FUNCTIONS
+from pug.scope import id_vars  # noqa: F401  (the learner's callers use it from here)
 from pug.syntax import ast
 
 
@@ -147,14 +148,6 @@ def pattern_vars(p: ast.Pattern) -> dict[str, str]:
                 if isinstance(i, ast.Var):
                     out[i.name] = s.attr
     return out
-
-
-def id_vars(value: ast.Value | None) -> list[str]:
-    if isinstance(value, ast.Var):
-        return [value.name]
-    if isinstance(value, ast.Tuple):
-        return [i.name for i in value.items if isinstance(i, ast.Var)]
-    return []
 
 
 def clip01(e: ast.Expr) -> ast.Expr:
