@@ -26,7 +26,7 @@ class Session:
     scenario_file: str
     agent: Agent
     learner: object | None
-    kb_files: list[str]  # loaded files that hold knowledge but no scenario
+    kb_files: list[str]  # loaded files that hold knowledge (Loader.knowledge_files)
 
 
 def load_scenario(
@@ -62,8 +62,7 @@ def load_scenario(
             f"unknown world '{scenario.world}'; known: {', '.join(WORLDS)}",
             source=kb.sources.get(scenario.span.file) if scenario.span else None,
         )
-    kb_files = [m.file for m in loader.modules if not any(isinstance(f, ast.Scenario) for f in m.forms)]
-    return kb, scenario, kb_files
+    return kb, scenario, loader.knowledge_files()
 
 
 def _choose(scenarios: list[ast.Scenario], name: str | None, file: str, kb: KnowledgeBase) -> ast.Scenario:

@@ -247,23 +247,23 @@ def test_a_skill_for_one_sign_never_blocks_the_other(learned, tmp_path):
     assert skills and all("^power -" in e["source"] for e in skills), [e["source"] for e in skills]
 
 
-INCLUDED_DOMAIN_GAP = (
-    "learner: case 9: a scenario file that includes a one-file domain learns a file with no include at all"
-)
-
-
-@pytest.mark.xfail(reason=INCLUDED_DOMAIN_GAP, strict=True)
 def test_a_scenario_that_includes_a_domain_learns_a_file_that_checks(tmp_path):
     """Case 9: a user's own scenario beside a one-file domain (including it): the learned
-    file includes what it builds on and passes `pug check` alone."""
+    file includes what it builds on and passes `pug check` alone; loaded again beside
+    the scenario, which reaches the domain (and its scenario) a second time, it runs
+    the user's scenario unambiguously and reaches the goal without learning."""
     out = tmp_path / "learned.pug"
-    r = pug("learn", _too_hot(tmp_path), "-o", out, "-q")
+    hot = _too_hot(tmp_path)
+    r = pug("learn", hot, "-o", out, "-q")
     assert r.code == 0, r.output
+    assert '(include "' in out.read_text(encoding="utf-8")
     checked = pug("check", out)
     assert checked.code == 0, checked.output
+    again = pug("run", hot, "--kb", out, "--no-learn", "-q", trace=tmp_path / "again.jsonl")
+    assert _reached(again), (again.output, again.summary)
+    assert again.records[0]["type"] == "header" and again.records[0]["scenario"] == "too-hot"
 
 
-@pytest.mark.xfail(reason=INCLUDED_DOMAIN_GAP, strict=True)
 def test_learning_into_the_file_it_reads_never_loses_a_form(learned, tmp_path):
     """Case 9: `-o` naming a file that is also a `--kb` merges (both signs' skills, and
     the file checks) or refuses (exit 2, the file untouched); it never loses a form."""

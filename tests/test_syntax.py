@@ -347,6 +347,20 @@ def test_duplicates_name_both_places(tmp_path, monkeypatch):
     assert error.message == "duplicate function 'f' (first defined at lib.pug:1:1)"
 
 
+def test_knowledge_files_follow_includes_and_keep_one_file_domains(tmp_path, monkeypatch):
+    """Every file that defines knowledge, named or reached through includes, scenario or
+    not; a file holding only includes and scenarios is none."""
+    monkeypatch.chdir(tmp_path)
+    scenario = "(scenario {} :world process :entities () :goals ())\n"
+    (tmp_path / "base.pug").write_text("(function f (?x) ?x)\n")
+    (tmp_path / "domain.pug").write_text('(include "base.pug")\n(function g (?x) ?x)\n' + scenario.format("d"))
+    (tmp_path / "mine.pug").write_text('(include "domain.pug")\n' + scenario.format("m"))
+    loader = Loader()
+    loader.load("mine.pug")
+    assert not loader.errors
+    assert loader.knowledge_files() == ["domain.pug", "base.pug"]
+
+
 def test_a_file_with_an_error_still_loads_its_other_forms(tmp_path):
     path = tmp_path / "a.pug"
     path.write_text("(concept (a ^id ?x) :elements ((robot ^id ?x)))\n(concept (b ^id ?x) :nope 1)\n")

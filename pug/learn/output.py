@@ -17,18 +17,19 @@ HEADER = ";;; Knowledge learned by pug (pug learn). Edit freely; reload with --k
 def learned_source(session, out_path: Path | None) -> str:
     """Every learned form as .pug, after includes of the knowledge it builds on.
 
-    Includes are relative to the output file's folder (the current directory for
-    stdout). A scenario file that also holds knowledge (a one-file domain) is included
-    too, so the learned file checks on its own. When the output file is itself one of
+    Every loaded file that defines knowledge is included, whether named on the command
+    line or reached through includes, and whether or not it also holds a scenario (a
+    one-file domain), so the learned file checks on its own; a run that loads it again
+    reads each file once (the loader follows a resolved path only once) and takes its
+    scenario only from the scenario file. Includes are relative to the output file's
+    folder (the current directory for stdout). When the output file is itself one of
     the loaded knowledge files (``--kb L.pug -o L.pug``), its forms are kept ahead of
     the new ones instead of being included, so nothing it held is lost."""
     kb = session.kb
     base = Path(out_path).resolve().parent if out_path is not None else Path.cwd()
     me = Path(out_path).resolve() if out_path is not None else None
     lines = [HEADER, f";;; scenario {session.scenario.name} ({session.scenario_file})", ""]
-    files = list(session.kb_files)
-    if _holds_knowledge(kb, session.scenario_file):
-        files.append(session.scenario_file)
+    files = session.kb_files
     kept: list[ast.Form] = []
     for file in files:
         real = Path(file).resolve()
@@ -43,12 +44,6 @@ def learned_source(session, out_path: Path | None) -> str:
     if forms:
         text += "\n" + "\n\n".join(print_form(f) for f in forms) + "\n"
     return text
-
-
-def _holds_knowledge(kb, file: str) -> bool:
-    tables = (kb.functions, kb.controls, kb.concepts, kb.skills, kb.processes)
-    forms = [f for t in tables for f in t.values()] + list(kb.motives)
-    return any(f.span is not None and f.span.file == file for f in forms if f not in kb.learned)
 
 
 def write_learned(session, path: Path, *, force: bool = False) -> None:

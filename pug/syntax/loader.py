@@ -162,6 +162,13 @@ class Loader:
             except PugError as exc:
                 self.errors.append(exc)
 
+    def knowledge_files(self) -> list[str]:
+        """The loaded files (named directly or reached through includes) that define
+        knowledge: any form but an include, a scenario or a family. A one-file domain,
+        holding a scenario beside its knowledge, is one of them."""
+        runs = (ast.Include, ast.Scenario, ast.Family)
+        return [m.file for m in self.modules if any(not isinstance(f, runs) for f in m.forms)]
+
     def _source(self, via: ast.Include | None) -> str | None:
         return self.kb.sources.get(via.span.file) if via is not None and via.span else None
 
