@@ -15,7 +15,6 @@ import math
 from collections.abc import Mapping
 
 from pug.expr import FUNCTIONS
-from pug.scope import id_vars  # noqa: F401  (the learner's callers use it from here)
 from pug.syntax import ast
 
 
@@ -135,19 +134,6 @@ def fold(e: ast.Expr) -> ast.Expr:
         case ast.Cond(clauses=cs):
             return ast.Cond(tuple(ast.CondClause(fold(c.test), fold(c.value)) for c in cs))
     return e
-
-
-def pattern_vars(p: ast.Pattern) -> dict[str, str]:
-    """Variables a pattern binds: var -> attribute."""
-    out: dict[str, str] = {}
-    for s in p.slots:
-        if isinstance(s.value, ast.Var):
-            out[s.value.name] = s.attr
-        elif isinstance(s.value, ast.Tuple):
-            for i in s.value.items:
-                if isinstance(i, ast.Var):
-                    out[i.name] = s.attr
-    return out
 
 
 def clip01(e: ast.Expr) -> ast.Expr:

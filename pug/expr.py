@@ -195,25 +195,6 @@ def calls(expr: ast.Expr) -> set[str]:
     return out
 
 
-def free_vars(expr: ast.Expr) -> set[str]:
-    out: set[str] = set()
-
-    def walk(e: ast.Expr) -> None:
-        match e:
-            case ast.Var(name=n):
-                out.add(n)
-            case ast.Call(args=args):
-                for a in args:
-                    walk(a)
-            case ast.Cond(clauses=cs):
-                for c in cs:
-                    walk(c.test)
-                    walk(c.value)
-
-    walk(expr)
-    return out
-
-
 _FLOAT_FUNCTIONS = {"sqrt", "exp", "log", "expt", "radians", "degrees", "wrap180", "sign", *_DEGREES}
 _FLOAT_FUNCTIONS |= {"sin", "cos", "tan", "asin", "acos", "atan", "atan2", "atan2d"}
 

@@ -6,7 +6,8 @@ A variable is bound by an :elements pattern, a :conditions pattern not inside
 against the goal it serves) and, in order, the entries of :binds. Head arguments of
 skills and processes are not binders. The checker (pug/check.py) walks these rules to
 report unbound variables; the state layer (pug/state.py) asks which variables only
-:conditions bind.
+:conditions bind; the learner (pug/learn/) reads which variables an expression uses and
+a head's ^id binds.
 """
 
 from __future__ import annotations

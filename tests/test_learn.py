@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from layouts import min_clearance, run_traced, write_layout
 
-from pug import algebra
+from pug import algebra, scope
 from pug.cli import main
 from pug.expr import compile_expr
 from pug.session import bundled, make_session
@@ -306,7 +306,7 @@ def _graded(session, predicate: str, state, ident) -> float:
     fn = compile_expr(core, session.agent.inference.library)
     from pug.beliefs import CPattern, match_elements
 
-    head_ids = algebra.id_vars(concept.head.get("id"))
+    head_ids = scope.id_vars(concept.head.get("id"))
     env0 = dict(zip(head_ids, ident if isinstance(ident, tuple) else (ident,), strict=True))
     env = next(match_elements(tuple(CPattern(p) for p in concept.elements), state.percepts, env0))
     return fn(env)

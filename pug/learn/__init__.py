@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from pug import algebra
+from pug import scope
 from pug.beliefs import BeliefState
 from pug.learn.analyse import Choice, choose
 from pug.learn.build import build, skill_name, unique
@@ -219,7 +219,7 @@ def skill_key(skill: ast.Skill) -> tuple | None:
         return None
     negated = isinstance(skill.target, ast.Not)
     tp = skill.target.pattern if negated else skill.target
-    head_ids = algebra.id_vars(tp.get("id"))
+    head_ids = scope.id_vars(tp.get("id"))
     ent = pattern.get("id")
     role = _role(ent.name if isinstance(ent, ast.Var) else None, head_ids, pattern.type, skill.elements)
     return (tp.type, negated, role, slots[0].attr, 1.0 if slots[0].value.name == "+" else -1.0)

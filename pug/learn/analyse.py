@@ -26,10 +26,11 @@ from dataclasses import dataclass
 
 from pug import algebra
 from pug.errors import PugError
-from pug.expr import FunctionLibrary, compile_expr, free_vars
+from pug.expr import FunctionLibrary, compile_expr
 from pug.learn.retrieve import Control, Retrieval
 from pug.learn.target import Target
 from pug.memory import KnowledgeBase
+from pug.scope import free_vars
 from pug.syntax import ast
 
 EPS = 1e-9

@@ -15,10 +15,10 @@ them) never capture a user's variables. Pure: returns the forms, the caller adds
 from __future__ import annotations
 
 from pug import algebra
-from pug.expr import free_vars
 from pug.learn.analyse import Choice
 from pug.learn.retrieve import Retrieval, fresh
 from pug.learn.target import Target
+from pug.scope import free_vars
 from pug.syntax import ast
 
 AFFORDS = "affords-"

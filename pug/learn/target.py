@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from pug import algebra
-from pug.expr import free_vars
+from pug import algebra, scope
 from pug.memory import KnowledgeBase
+from pug.scope import free_vars
 from pug.state import Goal
 from pug.syntax import ast
 
@@ -49,7 +49,7 @@ def analyse_target(kb: KnowledgeBase, goal: Goal) -> Target:
         raise LearningFailure(f"{goal.text()}: no concept defines '{goal.predicate}'")
     if concept.veracity is None:
         raise LearningFailure(f"{goal.text()}: concept '{concept.name}' has no :veracity to analyse")
-    head_ids = tuple(algebra.id_vars(concept.head.get("id")))
+    head_ids = tuple(scope.id_vars(concept.head.get("id")))
     if not head_ids:
         raise LearningFailure(f"{goal.text()}: concept '{concept.name}' has no ^id variables in its head")
     full = algebra.inline_binds(concept.veracity, concept.binds)
@@ -67,7 +67,7 @@ def analyse_target(kb: KnowledgeBase, goal: Goal) -> Target:
         raise LearningFailure(f"{goal.text()}: the veracity of '{concept.name}' reads no attribute of its elements")
     taken = set()  # T's binds are inlined into its functions, so only element variables stay
     for p in (concept.head, *concept.elements):
-        taken |= set(algebra.pattern_vars(p))
+        taken |= set(scope.pattern_vars(p))
     return Target(
         concept=concept,
         negated=goal.negated,
