@@ -74,9 +74,7 @@ def _load(spec: Spec):
                 "this file defines no (family ...)",
                 source=loader.kb.sources.get(spec.family_file),
             )
-        kb_files = [
-            m.file for m in loader.modules if not any(isinstance(f, (ast.Scenario, ast.Family)) for f in m.forms)
-        ]
+        kb_files = loader.knowledge_files()  # one-file domains too: a replay must include them
         _loaded[spec] = (loader.kb, own[0], Sampler(own[0], FunctionLibrary(loader.kb.functions)), kb_files)
     return _loaded[spec]
 

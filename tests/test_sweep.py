@@ -118,6 +118,21 @@ def test_sweep_command_writes_results_and_replayable_failures(tmp_path):
     assert "achieved" in r.output and "0 / 3" in r.output
 
 
+def test_a_replayed_failure_includes_a_one_file_domain_its_family_builds_on(tmp_path):
+    # the family's knowledge lives in a domain file that holds a scenario of its own
+    from pathlib import Path
+
+    family = Path(__file__).parent / "domains" / "families" / "bolt.pug"
+    out = tmp_path / "out"
+    args = ["sweep", str(family), "--n", "1", "--seed", "0", "--workers", "1", "--max-cycles", "1", "-o", str(out)]
+    r = CliRunner().invoke(main, args)
+    assert r.exit_code == 1, r.output
+    (failure,) = (out / "failures").glob("*.pug")
+    assert "bolt.pug" in failure.read_text()
+    assert CliRunner().invoke(main, ["check", str(failure)]).exit_code == 0
+    assert make_session(failure).agent.run().achieved
+
+
 def test_a_family_that_cannot_be_drawn_is_a_user_error(tmp_path):
     f = tmp_path / "bad.pug"
     f.write_text(
