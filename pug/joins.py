@@ -69,12 +69,13 @@ class JoinCompiler:
         """Python for a concept's belief table (id -> Belief), or None when it has none."""
         return f"B.get({self.const(predicate)})"
 
-    def loop(self, header: str) -> None:
-        """Open a loop; with first_only, every loop stops once the innermost matched."""
+    def loop(self, header: str, *, over_elements: bool = False) -> None:
+        """Open a loop. With first_only (a process's :conditions), a condition loop stops
+        once a condition matched; an element loop starts each match afresh."""
         self.emit(header)
         self.depth += 1
         if self.first_only:
-            self.emit("if hit: break")
+            self.emit("hit = False" if over_elements else "if hit: break")
 
     def fresh(self, base: str) -> str:
         self.counter += 1
@@ -112,7 +113,7 @@ class JoinCompiler:
 
     def element(self, pattern: ast.Pattern) -> None:
         e = self.fresh("e")
-        self.loop(f"for {e} in P.get({self.const(pattern.type)}, ()):")
+        self.loop(f"for {e} in P.get({self.const(pattern.type)}, ()):", over_elements=True)
         self.tests(pattern, e, self.scope)
 
     def id_code(self, value: ast.Value | None, scope: _Scope) -> str | None:

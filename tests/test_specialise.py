@@ -147,3 +147,24 @@ def test_a_users_fault_in_specialised_code_is_reported_where_it_is():
     with pytest.raises(PugError, match="division by zero") as info:
         inference.infer(p)
     assert not isinstance(info.value, GeneratedCodeError)
+
+
+def test_a_conditioned_process_on_the_looped_path_applies_once_per_element_match():
+    # a tuple on an attribute that keeps changing cannot be unrolled: the layer loops,
+    # and each element match must still get its own (first) condition match
+    kb = load([bundled("kb/rover-skills.pug")])
+    for form in parse_text(
+        EXTRA
+        + """(process (tagged ?r ?o)
+  :elements ((robot ^id ?r ^move-rate ?m) (object ^id ?o ^distance ?d ^tag (?a ?b)))
+  :conditions ((near ^id (?r ?o)))
+  :changes ((object ^id ?o ^distance (* 0.25 ?m))))"""
+    ).forms:
+        kb.add(form)
+    inference = Inference(kb)
+    processor = StateProcessor(kb, inference)
+    for tags in (((1, 2), (1, 2)), ((3, 4), (5, 6)), ((7, 8), (9, 1))):
+        objects = [{"type": "target", "distance": 1.0, "angle": 0.0, "radius": 0.3, "tag": t} for t in tags]
+        p = percepts([{"move-rate": 0.1, "turn-rate": 0.0, "radius": 0.15}], objects)
+        assert processor.predict(inference.infer(p)) == processor.predict_reference(inference.infer_reference(p))
+    assert "tag" in inference.dynamic  # the looped path was taken
