@@ -24,23 +24,14 @@ def user_errors(fn):
     def wrapper(*args, **kwargs):
         try:
             return fn(*args, **kwargs)
-        except PugErrors as exc:
-            click.echo(exc.render(), err=True)
-            sys.exit(EXIT_USAGE)
-        except PugError as exc:
+        except PugError as exc:  # PugErrors (several at once) is one too
             click.echo(exc.render(), err=True)
             sys.exit(EXIT_USAGE)
 
     return wrapper
 
 
-class _Group(click.Group):
-    def main(self, *args, **kwargs):
-        # click's own usage errors exit 2 already; keep its behaviour
-        return super().main(*args, **kwargs)
-
-
-@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="pug")
 def main() -> None:
     """pug: the PUG/L cognitive architecture (Langley & Ménager)."""
@@ -193,8 +184,7 @@ def learn(scenario, output, force, kb_paths, trace_path, plot_path, no_learn, ma
     session, result = _execute(scenario, kb_paths, trace_path, plot_path, False, max_cycles, quiet, verbose, story)
     if output:
         write_learned(session, Path(output), force=force)
-        skills = sum(1 for f in session.kb.learned if type(f).__name__ == "Skill")
-        concepts = sum(1 for f in session.kb.learned if type(f).__name__ == "Concept")
+        skills, concepts = len(result.learned_skills), len(result.learned_concepts)
         click.echo(f"wrote {_count(skills, 'skill')} and {_count(concepts, 'concept')} to {output}")
     else:
         click.echo(learned_source(session, None), nl=False)

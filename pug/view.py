@@ -15,13 +15,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from importlib.resources import files
 from pathlib import Path
 
 from pug.errors import PugError
 from pug.explain import story
+from pug.fmt import write_atomic
 from pug.trace import read_records
 from pug.worlds.rover2d import SIZE
 
@@ -37,16 +36,9 @@ def write_view(trace_path, out_path) -> Path:
     if out_path.is_dir():
         raise PugError(None, f"cannot write {out_path}: it is a directory")
     page = render(view_data(read_records(trace_path), str(trace_path)))
-    fd, tmp = tempfile.mkstemp(prefix=f".{out_path.name}.", dir=parent)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as stream:
-            stream.write(page)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # as an ordinary file, not mkstemp's 0600
-        os.replace(tmp, out_path)
+        write_atomic(out_path, page)
     except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
         raise PugError(None, f"cannot write {out_path}: {exc.strerror or exc}") from None
     return out_path
 

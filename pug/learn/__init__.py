@@ -215,7 +215,7 @@ def skill_key(skill: ast.Skill) -> tuple | None:
         return None
     pattern = skill.control[0]
     slots = [s for s in pattern.slots if s.attr != "id"]
-    if len(slots) != 1 or not isinstance(slots[0].value, ast.Sym) or slots[0].value.name not in "+-":
+    if len(slots) != 1 or not isinstance(slots[0].value, ast.Sym) or slots[0].value.name not in ("+", "-"):
         return None
     negated = isinstance(skill.target, ast.Not)
     tp = skill.target.pattern if negated else skill.target
