@@ -48,7 +48,7 @@ class Run:
         return max(self.cycles)
 
 
-def explain_file(path, cycle: int | None = None, at_stop: bool = False) -> list[str]:
+def explain_file(path, cycle: int | None = None) -> list[str]:
     run = Run(read_records(path), str(path))
     if cycle is not None and cycle not in run.cycles:
         raise PugError(None, f"trace {path} has no cycle {cycle} (it holds cycles {min(run.cycles)} to {run.last})")

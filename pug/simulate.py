@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+from pug import scope
 from pug.beliefs import Belief, BeliefState
 from pug.state import Goal, Intention, StateProcessor, apply_increments, with_controls
 from pug.syntax import ast
@@ -167,4 +168,4 @@ class Simulator:
 
 
 def _type(condition: ast.Condition) -> str:
-    return condition.pattern.type if isinstance(condition, ast.Not) else condition.type
+    return scope.condition_pattern(condition).type

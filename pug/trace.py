@@ -87,6 +87,20 @@ def finite(x: float) -> float | None:
 # ---------------------------------------------------------------- reading
 
 
+# fields that `pug explain` and `pug view` read from every record of a type (a subset of
+# CONTRACT §5's): a record without them is refused in one line instead of a KeyError
+REQUIRED: dict[str, tuple[str, ...]] = {
+    "cycle": ("cycle", "entities"),
+    "plan": ("cycle",),
+    "simulation": ("cycle",),
+    "retrieval-failure": ("cycle", "goal"),
+    "learned": ("cycle", "goal"),
+    "intention-started": ("cycle", "intention", "reason"),
+    "intention-stopped": ("cycle", "intention", "reason"),
+    "collision": ("cycle", "entities"),
+}
+
+
 def read_records(path) -> list[dict]:
     """Every record of a trace file (plain or gzip), in order; a user error (one plain
     line naming the file) when it cannot be read or is not JSON lines."""
@@ -107,6 +121,11 @@ def read_records(path) -> list[dict]:
                     raise PugError(None, f"trace {path}: line {n} is not JSON: {exc.msg}") from None
                 if not isinstance(record, dict) or "type" not in record:
                     raise PugError(None, f'trace {path}: line {n} is not a trace record (no "type")')
+                missing = [f for f in REQUIRED.get(record["type"], ()) if f not in record]
+                if missing:
+                    raise PugError(
+                        None, f"trace {path}: line {n}, a {record['type']} record, lacks {', '.join(missing)}"
+                    )
                 out.append(record)
     except OSError as exc:
         raise PugError(None, f"cannot read trace {path}: {exc.strerror or exc}") from None

@@ -378,3 +378,13 @@ def test_explain_names_an_affordance_that_fell_to_zero(pug_cli, tmp_path):
     out = pug_cli("explain", trace).stdout
     assert "no intention runs since cycle 5" in out
     assert "the affordance of (push C1) fell to 0 at cycle 4" in out
+
+
+def test_a_record_missing_its_contract_fields_is_a_user_error_not_a_traceback(pug_cli, tmp_path):
+    trace = tmp_path / "bad.jsonl"
+    trace.write_text('{"type": "cycle", "controls": {}}\n', encoding="utf-8")
+    for args in (("explain", trace), ("view", trace, "-o", tmp_path / "v.html")):
+        r = pug_cli(*args)
+        assert r.code == 2
+        assert "line 1, a cycle record, lacks cycle, entities" in r.stderr
+        assert "Traceback" not in r.stderr

@@ -188,7 +188,7 @@ def _here(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal: Goal, s
 
 def _excluded(control: Control, env: dict, exclude: frozenset) -> bool:
     """Controls the skill served already sets: (entity id, attribute) pairs."""
-    return (env.get(control.entity_var), control.attr) in exclude or control.attr in exclude
+    return (env.get(control.entity_var), control.attr) in exclude
 
 
 def _role(entity_var: str | None, head_ids, entity_type: str, elements) -> object:

@@ -30,10 +30,6 @@ class Control:
     entity_var: str
     max: float
 
-    @property
-    def key(self) -> tuple[str, str]:
-        return (self.entity_var, self.attr)
-
 
 @dataclass(frozen=True, slots=True)
 class Instance:
