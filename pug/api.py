@@ -21,10 +21,9 @@ from pug.agent import CycleRecord, RunResult
 from pug.errors import PugError, Span
 from pug.events import Bus
 from pug.memory import KnowledgeBase
+from pug.session import load_checked, world_for
 from pug.syntax import ast
-from pug.syntax.loader import load as _load
 from pug.trace import Trace
-from pug.worlds import WORLDS
 from pug.worlds.base import WorldEvent
 
 __all__ = ["load", "Agent", "CycleRecord", "RunResult", "KnowledgeBase"]
@@ -32,10 +31,11 @@ __all__ = ["load", "Agent", "CycleRecord", "RunResult", "KnowledgeBase"]
 
 def load(*paths: str | Path) -> KnowledgeBase:
     """Load .pug files (knowledge and scenarios) into one knowledge base, following
-    includes. Raises PugError (a PugErrors holding every error found)."""
+    includes, and check it as `pug check` does. Raises PugError (a PugErrors holding
+    every error found)."""
     if not paths:
         raise PugError(None, "pug.load needs at least one .pug file")
-    return _load(paths)
+    return load_checked(paths)[0]
 
 
 class Agent:
@@ -71,13 +71,7 @@ class Agent:
         self.kb = kb
         self.scenario: ast.Scenario = _pick_scenario(kb, scenario)
         if world is None:
-            if self.scenario.world not in WORLDS:
-                raise PugError(
-                    self.scenario.world_span or self.scenario.span,
-                    f"unknown world '{self.scenario.world}'; known: {', '.join(WORLDS)} (or pass world=...)",
-                    source=_source(kb, self.scenario.span),
-                )
-            self.world = WORLDS[self.scenario.world](self.scenario, kb)
+            self.world = world_for(self.scenario, kb, hint=" (or pass world=...)")
             inner = self.world
         else:
             self.world = world
@@ -151,11 +145,17 @@ class Agent:
     def done(self) -> bool:
         return self._agent.result is not None
 
-    def learned_source(self) -> str:
-        """Everything learned so far, as .pug source (what `pug learn` prints)."""
-        from pug.syntax.printer import print_form
+    @property
+    def scenario_file(self) -> str:
+        return self.scenario.span.file if self.scenario.span else "?"
 
-        return "\n\n".join(print_form(f) for f in self.kb.learned) + ("\n" if self.kb.learned else "")
+    def learned_source(self) -> str:
+        """Everything learned so far, as .pug source: what `pug learn` prints, includes
+        of the loaded knowledge files (relative to the current directory) first, so the
+        text checks and runs on its own."""
+        from pug.learn import learned_source
+
+        return learned_source(self, None)
 
 
 def _pick_scenario(kb: KnowledgeBase, name: str | ast.Scenario | None) -> ast.Scenario:
@@ -177,10 +177,6 @@ def _pick_scenario(kb: KnowledgeBase, name: str | ast.Scenario | None) -> ast.Sc
     raise PugError(
         None, f"the loaded files define several scenarios ({', '.join(kb.scenarios)}); name one: scenario=..."
     )
-
-
-def _source(kb: KnowledgeBase, span: Span | None) -> str | None:
-    return kb.sources.get(span.file) if span is not None else None
 
 
 class _UserWorld:

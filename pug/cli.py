@@ -13,6 +13,7 @@ from pathlib import Path
 import click
 
 from pug.errors import PugError, PugErrors
+from pug.resources import bundled_names, resolve
 
 EXIT_OK, EXIT_NOT_ACHIEVED, EXIT_USAGE = 0, 1, 2
 
@@ -74,31 +75,6 @@ def _run_options(fn):
 
 
 BUNDLED = (("knowledge bases", "kb", ""), ("scenarios", "scenarios", ""), ("families", "scenarios", "families"))
-
-
-def _bundled_names(folder: str, sub: str = "") -> list[str]:
-    from pug.resources import bundled
-
-    root = bundled(f"{folder}/{sub}" if sub else folder)
-    return sorted(p.stem for p in root.glob("*.pug"))
-
-
-def resolve(name: str, folder: str, sub: str = "") -> str:
-    """A path as given, or the name of a bundled file (`pug run approach`)."""
-    from pug.errors import did_you_mean
-    from pug.resources import bundled
-
-    if Path(name).exists() or "/" in name or "\\" in name or name.endswith(".pug"):
-        return name  # a path: a missing one is reported by the loader, at FILE:1:1
-    found = bundled(f"{folder}/{sub}/{name}.pug" if sub else f"{folder}/{name}.pug")
-    if found.is_file():
-        return str(found)
-    names = _bundled_names(folder, sub)
-    what = "family" if sub == "families" else "scenario"
-    raise PugError(
-        None,
-        f"'{name}' is neither a file nor a bundled {what} (bundled: {', '.join(names)}){did_you_mean(name, names)}",
-    )
 
 
 def _execute(scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, quiet, verbose, story_to=None):
@@ -336,7 +312,7 @@ def list_bundled() -> None:
     for title, folder, sub in BUNDLED:
         where = f"{folder}/{sub}" if sub else folder
         click.echo(f"{title} ({where}/):")
-        for name in _bundled_names(folder, sub):
+        for name in bundled_names(folder, sub):
             click.echo(f"  {name:<20} {_summary(bundled(f'{where}/{name}.pug'))}".rstrip())
 
 

@@ -33,9 +33,9 @@ from pug.agent import DEFAULT_MAX_CYCLES, DEFAULT_THRESHOLD
 from pug.api import _pick_scenario, load
 from pug.beliefs import Inference
 from pug.errors import PugError
-from pug.resources import bundled
+from pug.resources import resolve
+from pug.session import world_for
 from pug.state import goal_of
-from pug.worlds import WORLDS
 
 __all__ = ["ScenarioEnv", "env_world", "ENV_ID"]
 
@@ -66,7 +66,7 @@ class ScenarioEnv(gymnasium.Env):
 
     def __init__(self, path: str | Path, scenario: str | None = None, *, kb=()) -> None:
         super().__init__()
-        self.path = _resolve(path)
+        self.path = Path(resolve(str(path), "scenarios"))
         self.kb = load(self.path, *kb)
         self.sampler = None  # a family's: each reset draws an instance
         if not self.kb.scenarios and self.kb.families:
@@ -74,17 +74,11 @@ class ScenarioEnv(gymnasium.Env):
             self.scenario = self.sampler.instance(0)
         else:
             self.scenario = _pick_scenario(self.kb, scenario)
-        if self.scenario.world not in WORLDS:
-            raise PugError(
-                self.scenario.world_span or self.scenario.span,
-                f"unknown world '{self.scenario.world}'; known: {', '.join(WORLDS)}",
-                source=self.kb.sources.get(self.scenario.span.file) if self.scenario.span else None,
-            )
         self.inference = Inference(self.kb)
         self.goals = [goal_of(g) for g in self.scenario.goals]
         self.threshold = self.scenario.threshold if self.scenario.threshold is not None else DEFAULT_THRESHOLD
         self.max_cycles = self.scenario.max_cycles or DEFAULT_MAX_CYCLES
-        self.world = WORLDS[self.scenario.world](self.scenario, self.kb)
+        self.world = world_for(self.scenario, self.kb)
         percepts = self.world.perceive()
         # every numeric attribute perceived at the start, by (type, entity id, attribute)
         self._layout = [
@@ -117,7 +111,7 @@ class ScenarioEnv(gymnasium.Env):
             # a family: the instance is a function of the seed (pug sweep's instance k)
             draw = seed if seed is not None else int(self.np_random.integers(2**31))
             self.scenario = self.sampler.instance(draw)
-            self.world = WORLDS[self.scenario.world](self.scenario, self.kb)
+            self.world = world_for(self.scenario, self.kb)
         elif seed is not None and hasattr(self.world, "reseed"):
             self.world.reseed(seed)  # a gym world: the env it drives takes the seed
         self.world.reset()
@@ -188,15 +182,6 @@ def _family_sampler(kb, name: str | None):
 
 def _numeric(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
-def _resolve(path: str | Path) -> Path:
-    """A path as given, or a bundled scenario's name."""
-    p = Path(path)
-    if p.exists() or p.suffix:
-        return p
-    named = bundled(f"scenarios/{path}.pug")
-    return named if named.exists() else p
 
 
 if ENV_ID not in gymnasium.registry:

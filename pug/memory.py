@@ -26,6 +26,9 @@ class KnowledgeBase:
     scenarios: dict[str, ast.Scenario] = field(default_factory=dict)
     families: dict[str, ast.Family] = field(default_factory=dict)
     files: list[str] = field(default_factory=list)
+    # the loaded files that define knowledge (any form but an include, a scenario or a
+    # family), in load order: what a learned file includes (set by the loader)
+    knowledge_files: list[str] = field(default_factory=list)
     sources: dict[str, str] = field(default_factory=dict)  # file -> text, for error lines
     learned: list[ast.Concept | ast.Skill] = field(default_factory=list)  # in order learned
     version: int = 0  # bumped on every change, so compiled caches know when to refresh
@@ -66,6 +69,7 @@ class KnowledgeBase:
         return KnowledgeBase(
             **tables,
             files=list(self.files),
+            knowledge_files=list(self.knowledge_files),
             sources=self.sources,
             learned=list(self.learned),
             version=self.version,

@@ -34,3 +34,27 @@ def bundled(relative: str) -> Path:
         raise ValueError(f"not a shipped folder: {folder!r} (one of {', '.join(FOLDERS)})")
     root = _root(folder)
     return root / rest if rest else root
+
+
+def bundled_names(folder: str, sub: str = "") -> list[str]:
+    """The names of the bundled .pug files in a folder: ``bundled_names("scenarios")``."""
+    root = bundled(f"{folder}/{sub}" if sub else folder)
+    return sorted(p.stem for p in root.glob("*.pug"))
+
+
+def resolve(name: str, folder: str, sub: str = "") -> str:
+    """A path as given, or the name of a bundled file (`pug run approach`); a name that
+    is neither is the user's error, listing what is bundled."""
+    from pug.errors import PugError, did_you_mean
+
+    if Path(name).exists() or "/" in name or "\\" in name or name.endswith(".pug"):
+        return name  # a path: a missing one is reported by the loader, at FILE:1:1
+    found = bundled(f"{folder}/{sub}/{name}.pug" if sub else f"{folder}/{name}.pug")
+    if found.is_file():
+        return str(found)
+    names = bundled_names(folder, sub)
+    what = "family" if sub == "families" else "scenario"
+    raise PugError(
+        None,
+        f"'{name}' is neither a file nor a bundled {what} (bundled: {', '.join(names)}){did_you_mean(name, names)}",
+    )

@@ -26,28 +26,43 @@ class Session:
     scenario_file: str
     agent: Agent
     learner: object | None
-    kb_files: list[str]  # loaded files that hold knowledge (Loader.knowledge_files)
+
+
+def load_checked(paths) -> tuple[KnowledgeBase, list[ast.Module]]:
+    """Load files (and their includes) into one knowledge base; everything `pug check`
+    rejects is rejected here too, before anything runs (PugErrors holds every error)."""
+    from pug.check import Checker
+
+    loader = Loader()
+    for p in paths:
+        loader.load(p)
+    if loader.errors:
+        raise PugErrors(loader.errors)
+    errors = Checker(loader.kb, loader.modules).run()
+    if errors:
+        raise PugErrors(errors)
+    return loader.kb, loader.modules
+
+
+def world_for(scenario: ast.Scenario, kb: KnowledgeBase, hint: str = ""):
+    """The scenario's own :world, built for it; an unknown world is the user's error."""
+    if scenario.world not in WORLDS:
+        span = scenario.world_span or scenario.span
+        raise PugError(
+            span,
+            f"unknown world '{scenario.world}'; known: {', '.join(WORLDS)}{hint}",
+            source=kb.sources.get(span.file) if span else None,
+        )
+    return WORLDS[scenario.world](scenario, kb)
 
 
 def load_scenario(
     scenario_path: str | Path, kb_paths=(), scenario_name: str | None = None
-) -> tuple[KnowledgeBase, ast.Scenario, list[str]]:
-    """Load the scenario file and extra knowledge; everything `pug check` rejects is
-    rejected here too, before anything runs. A file holding several scenarios needs
-    `scenario_name`."""
-    from pug.check import Checker
-
-    loader = Loader()
-    loader.load(scenario_path)
-    for p in kb_paths:
-        loader.load(p)
-    if loader.errors:
-        raise PugErrors(loader.errors)
-    kb = loader.kb
-    errors = Checker(kb, loader.modules).run()
-    if errors:
-        raise PugErrors(errors)
-    own = [m for m in loader.modules if m.file == str(scenario_path)]
+) -> tuple[KnowledgeBase, ast.Scenario]:
+    """Load the scenario file and extra knowledge, checked. A file holding several
+    scenarios needs `scenario_name`."""
+    kb, modules = load_checked([scenario_path, *kb_paths])
+    own = [m for m in modules if m.file == str(scenario_path)]
     scenarios = [f for m in own for f in m.forms if isinstance(f, ast.Scenario)]
     if not scenarios:
         raise PugError(
@@ -55,14 +70,7 @@ def load_scenario(
             "this file defines no (scenario ...)",
             source=kb.sources.get(str(scenario_path)),
         )
-    scenario = _choose(scenarios, scenario_name, str(scenario_path), kb)
-    if scenario.world not in WORLDS:
-        raise PugError(
-            scenario.span,
-            f"unknown world '{scenario.world}'; known: {', '.join(WORLDS)}",
-            source=kb.sources.get(scenario.span.file) if scenario.span else None,
-        )
-    return kb, scenario, loader.knowledge_files()
+    return kb, _choose(scenarios, scenario_name, str(scenario_path), kb)
 
 
 def _choose(scenarios: list[ast.Scenario], name: str | None, file: str, kb: KnowledgeBase) -> ast.Scenario:
@@ -100,8 +108,8 @@ def make_session(
     trace_level: str = "cycles",
 ) -> Session:
     """`trace_stream` and `reporter` subscribe to the run's event bus (`bus`, or a new one)."""
-    kb, scenario, kb_files = load_scenario(scenario_path, kb_paths, scenario_name)
-    world = WORLDS[scenario.world](scenario, kb)
+    kb, scenario = load_scenario(scenario_path, kb_paths, scenario_name)
+    world = world_for(scenario, kb)
     bus = bus if bus is not None else Bus()
     if trace_stream is not None:
         Trace(trace_stream, trace_level).subscribe(bus)
@@ -114,7 +122,7 @@ def make_session(
         learner = Learner(kb, scenario=scenario.name, trace=bus)  # it publishes on the bus
     options = {"kb": [str(p) for p in kb_paths]}
     agent = Agent(kb, scenario, world, learner=learner, max_cycles=max_cycles, bus=bus, options=options)
-    return Session(kb, scenario, str(scenario_path), agent, learner, kb_files)
+    return Session(kb, scenario, str(scenario_path), agent, learner)
 
 
 def run(session: Session) -> RunResult:

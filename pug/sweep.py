@@ -19,10 +19,10 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
-from pug.errors import PugError, PugErrors, Span
+from pug.errors import PugError, Span
 from pug.events import PERCEIVE
+from pug.session import load_checked
 from pug.syntax import ast
-from pug.syntax.loader import Loader
 from pug.syntax.printer import print_form
 
 COLUMNS = (
@@ -61,21 +61,16 @@ def _load(spec: Spec):
         from pug.expr import FunctionLibrary
         from pug.families import Sampler
 
-        loader = Loader()
-        loader.load(spec.family_file)
-        for p in spec.kb_files:
-            loader.load(p)
-        if loader.errors:
-            raise PugErrors(loader.errors)
-        own = [f for m in loader.modules if m.file == spec.family_file for f in m.forms if isinstance(f, ast.Family)]
+        kb, modules = load_checked([spec.family_file, *spec.kb_files])
+        own = [f for m in modules if m.file == spec.family_file for f in m.forms if isinstance(f, ast.Family)]
         if not own:
             raise PugError(
                 Span(spec.family_file, 1, 1),
                 "this file defines no (family ...)",
-                source=loader.kb.sources.get(spec.family_file),
+                source=kb.sources.get(spec.family_file),
             )
-        kb_files = loader.knowledge_files()  # one-file domains too: a replay must include them
-        _loaded[spec] = (loader.kb, own[0], Sampler(own[0], FunctionLibrary(loader.kb.functions)), kb_files)
+        # one-file domains too: a replay must include them
+        _loaded[spec] = (kb, own[0], Sampler(own[0], FunctionLibrary(kb.functions)), kb.knowledge_files)
     return _loaded[spec]
 
 

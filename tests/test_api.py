@@ -171,6 +171,30 @@ def test_mistakes_are_pug_errors(drone_file, tmp_path):
         pug.Agent(two)
 
 
+def test_load_refuses_what_pug_check_refuses(tmp_path):
+    # parses, but names a variable the elements never bind: pug check's error, with its position
+    bad = tmp_path / "unbound.pug"
+    bad.write_text(
+        "(concept (high ^id ?d)\n  :elements ((drone ^id ?d ^altitude ?z))\n  :veracity (- 1.0 ?w))\n",
+        encoding="utf-8",
+    )
+    with pytest.raises(pug.PugError) as checked:
+        pug.load(bad)
+    assert "unbound.pug:3:" in str(checked.value) and "?w" in str(checked.value)
+
+
+def test_learned_source_checks_and_runs_on_its_own(drone_file, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # its includes are relative to the current directory
+    kb = pug.load(drone_file)
+    assert pug.Agent(kb, world=Drone(seed=3)).run().achieved
+    learned = tmp_path / "learned.pug"
+    learned.write_text(pug.Agent(kb, world=Drone()).learned_source(), encoding="utf-8")
+    assert '(include "drone.pug")' in learned.read_text(encoding="utf-8")
+    again = pug.load(learned)  # checked: the learned forms find the concepts and controls they use
+    result = pug.Agent(again, world=Drone(seed=4), learn=False).run()
+    assert result.achieved and result.intentions_used == _skill_names(kb) and not result.learned_skills
+
+
 class _Broken(Drone):
     def perceive(self):
         return [("D1", self.altitude)]

@@ -358,7 +358,7 @@ def test_knowledge_files_follow_includes_and_keep_one_file_domains(tmp_path, mon
     loader = Loader()
     loader.load("mine.pug")
     assert not loader.errors
-    assert loader.knowledge_files() == ["domain.pug", "base.pug"]
+    assert loader.kb.knowledge_files == ["domain.pug", "base.pug"]
 
 
 def test_a_file_with_an_error_still_loads_its_other_forms(tmp_path):

@@ -29,7 +29,7 @@ def learned_source(session, out_path: Path | None) -> str:
     base = Path(out_path).resolve().parent if out_path is not None else Path.cwd()
     me = Path(out_path).resolve() if out_path is not None else None
     lines = [HEADER, f";;; scenario {session.scenario.name} ({session.scenario_file})", ""]
-    files = session.kb_files
+    files = kb.knowledge_files
     kept: list[ast.Form] = []
     for file in files:
         real = Path(file).resolve()

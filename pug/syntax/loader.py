@@ -153,6 +153,9 @@ class Loader:
         self.kb.sources[name] = result.text
         self.kb.files.append(name)
         self.modules.append(result.module)
+        # a one-file domain, holding a scenario beside its knowledge, is a knowledge file
+        if any(not isinstance(f, (ast.Include, ast.Scenario, ast.Family)) for f in result.module.forms):
+            self.kb.knowledge_files.append(name)
         for form in result.module.forms:
             if isinstance(form, ast.Include):
                 self.load(real.parent / form.path, (*stack, real), form)
@@ -161,13 +164,6 @@ class Loader:
                 self.kb.add(form)
             except PugError as exc:
                 self.errors.append(exc)
-
-    def knowledge_files(self) -> list[str]:
-        """The loaded files (named directly or reached through includes) that define
-        knowledge: any form but an include, a scenario or a family. A one-file domain,
-        holding a scenario beside its knowledge, is one of them."""
-        runs = (ast.Include, ast.Scenario, ast.Family)
-        return [m.file for m in self.modules if any(not isinstance(f, runs) for f in m.forms)]
 
     def _source(self, via: ast.Include | None) -> str | None:
         return self.kb.sources.get(via.span.file) if via is not None and via.span else None
