@@ -85,7 +85,7 @@ class _RunState:
     collisions: int = 0
     stops: StopWatch = field(default_factory=StopWatch)
     used: dict[str, None] = field(default_factory=dict)  # skills executed, in first-use order
-    previous: dict[Intention, str] = field(default_factory=dict)  # last cycle's intentions
+    previous: dict[Intention, None] = field(default_factory=dict)  # last cycle's intentions, in order
 
 
 class Agent:
@@ -207,15 +207,15 @@ class Agent:
         traced = self.bus.wants(PLAN)
         contributions = self._contributions(intentions, state, everything=traced)
         self._intention_events(r.previous, intentions, trees, state)
-        r.previous = {i: i.text() for i in intentions}
+        r.previous = dict.fromkeys(intentions)
         for i in intentions:
             r.used.setdefault(i.skill, None)
         self._emit_cycle(state, controls, intentions, affordances)
         if traced:
             self._emit_plan(state, trees, planned, intentions, contributions)
-        targets = {g for g in self.goals} | {i.target for i in intentions}
-        progress = sum(g.veracity(state) for g in targets)
-        stop, notices = r.stops.observe(cycle, intentions, controls, contributions, progress, self.world.truth())
+        stop, notices = r.stops.observe(
+            cycle, intentions, controls, contributions, lambda: self._progress(intentions, state), self.world.truth()
+        )
         for cancel in notices:
             self.bus.emit("cancel", cycle=cycle, **cancel.record(), text=cancel.text())
         if stop is not None:
@@ -226,6 +226,12 @@ class Agent:
                 r.collisions += 1
                 self.bus.emit("collision", cycle=self.cycle, entities=list(event.entities))
         return CycleRecord(self.cycle, state, intentions, controls)
+
+    def _progress(self, intentions: list[Intention], state: BeliefState) -> float:
+        """The goals' and the running intentions' targets' veracities, summed (the stop
+        rule's measure of progress; asked for only while controls cancel)."""
+        targets = dict.fromkeys(self.goals) | dict.fromkeys(i.target for i in intentions)
+        return sum(g.veracity(state) for g in targets)
 
     def _contributions(self, intentions: list[Intention], state: BeliefState, *, everything: bool) -> dict:
         """(entity, attribute) -> [(intention text, its value)]: only where two running
@@ -408,13 +414,15 @@ class Agent:
     def _intention_events(
         self, previous: dict, intentions: list[Intention], trees: list[GoalNode], state: BeliefState
     ) -> None:
+        if len(previous) == len(intentions) and all(i in previous for i in intentions):
+            return  # the same intentions as last cycle: nothing started or stopped
         now = set(intentions)
         for i in intentions:
             if i not in previous:
                 a = self.processor.skills[i.skill].affordance(i, state)
                 reason = f"affordance {a:.3f} > 0" if self.processor.skills[i.skill].conditions else "applicable"
                 self.bus.emit("intention-started", cycle=self.cycle, intention=i.text(), reason=reason)
-        for i, text in previous.items():
+        for i in previous:
             if i in now:
                 continue
             if i.skill not in self.processor.skills:
@@ -425,7 +433,7 @@ class Agent:
                 reason = "affordance fell to 0"
             else:
                 reason = "no longer in the motion plan"
-            self.bus.emit("intention-stopped", cycle=self.cycle, intention=text, reason=reason)
+            self.bus.emit("intention-stopped", cycle=self.cycle, intention=i.text(), reason=reason)
 
 
 def _by_entity(controls) -> dict[str, dict[str, float]]:

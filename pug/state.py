@@ -148,7 +148,7 @@ class CSkill:
     def instances(self, state: BeliefState, goal: Goal | None = None) -> list[Intention]:
         """Intentions of this skill, restricted to those whose target is `goal`."""
         layer = state.layer
-        if layer is None or not self._element_attrs.isdisjoint(layer.dynamic):
+        if not self.layout_only(layer):
             return self._match_instances(state, goal)
         if layer is not self._instances_layer:
             self._instances, self._instances_layer = {}, layer
@@ -156,6 +156,11 @@ class CSkill:
         if out is None:
             out = self._instances[goal] = self._match_instances(state, goal)
         return list(out)
+
+    def layout_only(self, layer) -> bool:
+        """Whether this skill's instances depend only on the entities' layout (its
+        :elements name no dynamic attribute)."""
+        return layer is not None and self._element_attrs.isdisjoint(layer.dynamic)
 
     def _match_instances(self, state: BeliefState, goal: Goal | None) -> list[Intention]:
         env0: dict | None = {}

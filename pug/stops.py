@@ -91,22 +91,28 @@ class StopWatch:
     running: frozenset = frozenset()  # the intentions the progress window was measured under
 
     def observe(
-        self, cycle: int, intentions: list, controls: dict, contributions: Contributions, progress: float, truth
+        self, cycle: int, intentions: list, controls: dict, contributions: Contributions, progress, truth
     ) -> tuple[Stop | None, list[Cancel]]:
         """Returns the stop (if the run must end) and cancellations to tell now.
-        `progress`: the goals' and the running intentions' targets' veracities, summed."""
-        now = cancelling(contributions)
+        `progress()`: the goals' and the running intentions' targets' veracities,
+        summed; asked for only while some controls cancel. The cancel stop needs
+        CANCEL_CYCLES cycles of cancelling in a row, so a window kept only over such
+        cycles holds exactly the sums the rule reads."""
+        now = cancelling(contributions) if contributions else {}
         for key in list(self.since):
             if key not in now:
                 del self.since[key]
                 self.noticed.discard(key)
         running = frozenset(intentions)
-        if running != self.running:
+        if running != self.running or not now:
             self.running = running
-            self.progress.clear()  # a sum over other targets: not comparable
-        self.progress.append(progress)
-        gained = progress - self.progress[0]
-        window = len(self.progress) == CANCEL_CYCLES
+            self.progress.clear()  # a sum over other targets, or no cancelling: not read
+        gained, window = 0.0, False
+        if now:
+            value = progress()
+            self.progress.append(value)
+            gained = value - self.progress[0]
+            window = len(self.progress) == CANCEL_CYCLES
         acting = any(abs(v) > ZERO for key, v in controls.items() if key not in now)
         notices = []
         stop = None

@@ -72,6 +72,16 @@ class GoalNode:
         return out
 
 
+@dataclass
+class _Plan:
+    """The last plan's trees and the outcomes that shaped them, in the order expansion
+    met them (see TaskPlanner.plan)."""
+
+    key: tuple  # (goals, threshold, the layer the state was inferred by)
+    trees: list[GoalNode]
+    checks: list[tuple]
+
+
 # learner hook: (goal, state, excluded (entity id, attribute) controls, where) -> learned anything?
 LearnHook = Callable[[Goal, BeliefState, frozenset, str], bool]
 FailureHook = Callable[[Goal, str], None]
@@ -89,21 +99,125 @@ class TaskPlanner:
         self.processor = processor
         self.threshold = threshold  # subgoals count as achieved here too
         self.on_failure = on_failure
-        self.learner = learner
+        self.learner = None if learner is None else self._unrepeatable(learner)
         self.learned = False  # set when the learner added knowledge during a pass
+        self._checks: list[tuple] | None = None  # outcomes recorded while plan() expands
+        self._last: _Plan | None = None
+        self._retrieved: dict[tuple, list[Intention]] = {}  # (goal, used) -> instances, per layer
+        self._retrieved_layer: object = None
+        self._controls_of: dict[Intention, frozenset] = {}
+        self.reused = 0  # plans that reused the last tree
+
+    def _unrepeatable(self, learner: LearnHook) -> LearnHook:
+        """The learner hook, marking the plan being recorded as one not to replay: a
+        replay would skip the learner's attempt."""
+
+        def learn(goal: Goal, state: BeliefState, used: frozenset, where: str) -> bool:
+            self._checks = None
+            return learner(goal, state, used, where)
+
+        return learn
 
     def plan(self, goals: list[Goal], state: BeliefState, threshold: float) -> list[GoalNode]:
+        """The AND trees of the goals. Expansion depends on the state only through a few
+        outcomes (a goal's veracity against its threshold, the instances retrieved, each
+        candidate's affordance being 0, partial or full, which one wins a control), which
+        it records. While the entities' layout is the same, the last trees are kept when
+        every recorded outcome comes out the same again: then expansion would build the
+        same tree, so only its veracities and affordances are refreshed."""
         self.learned = False
-        return [self.expand(g, state, threshold, 0, frozenset(), (), "task-planning") for g in goals]
+        key = (tuple(goals), threshold, state.layer)
+        last = self._last
+        if last is not None and last.key == key and state.layer is not None and self._replay(last.checks, state):
+            self.reused += 1
+            return last.trees
+        self._last = None
+        self._checks = checks = []
+        try:
+            trees = [self.expand(g, state, threshold, 0, frozenset(), (), "task-planning") for g in goals]
+        finally:
+            recorded, self._checks = self._checks, None
+        if recorded is checks and not self.learned and state.layer is not None:
+            self._last = _Plan(key, trees, checks)
+        return trees
+
+    def _replay(self, checks: list[tuple], state: BeliefState) -> bool:
+        """Whether every recorded outcome holds in `state`; if so the trees' veracities
+        and affordances are refreshed and their retrieval failures reported again."""
+        failures = []
+        for check in checks:
+            kind = check[0]
+            if kind == "v":  # ("v", goal, threshold, below?, node or None)
+                _, goal, threshold, below, node = check
+                v = goal.veracity(state)
+                if (v < threshold) != below:
+                    return False
+                if node is not None:
+                    node.veracity = v
+            elif kind == "score":  # ("score", candidates, classes, kept or None, nodes)
+                _, candidates, classes, kept, nodes = check
+                affordances = self._scores(candidates, state)
+                if self._classes(affordances) != classes:
+                    return False
+                if kept is not None:  # two candidates share controls: the better one runs
+                    runnable = [(a, i) for a, i in zip(affordances, candidates, strict=True) if a > 0.0]
+                    if [i for _a, i in self._best_per_control(runnable)] != kept:
+                        return False
+                by_intention = dict(zip(candidates, affordances, strict=True))
+                for opt in nodes:
+                    opt.affordance = by_intention[opt.intention]
+            elif kind == "retrieve":  # ("retrieve", goal, used, candidates)
+                _, goal, used, candidates = check
+                if self.retrieve(goal, state, used) != candidates:
+                    return False
+            elif kind == "parts":  # ("parts", goal, threshold, outcome)
+                _, goal, threshold, outcome = check
+                if self._parts_outcome(self.parts(goal, state), threshold) != outcome:
+                    return False
+            else:  # ("fail", goal, where)
+                failures.append(check[1:])
+        if self.on_failure is not None:
+            for goal, where in failures:
+                self.on_failure(goal, where)
+        return True
+
+    def _note(self, *check) -> None:
+        if self._checks is not None:
+            self._checks.append(check)
+
+    def _below(self, goal: Goal, state: BeliefState, threshold: float, node: GoalNode | None = None) -> bool:
+        """goal.veracity(state) < threshold, recorded."""
+        v = goal.veracity(state)
+        if node is not None:
+            node.veracity = v
+        self._note("v", goal, threshold, v < threshold, node)
+        return v < threshold
+
+    def _scores(self, candidates: list[Intention], state: BeliefState) -> list[float]:
+        skills = self.processor.skills
+        return [skills[i.skill].affordance(i, state) for i in candidates]
+
+    def _classes(self, affordances: list[float]) -> tuple:
+        """What §3.3 reads off an affordance: 0 (wait), partial (run, pursue its
+        conditions) or full (run)."""
+        return tuple((a > 0.0, a < self.threshold) for a in affordances)
+
+    @staticmethod
+    def _parts_outcome(parts, threshold: float):
+        if parts is None:
+            return None
+        own, conditions = parts
+        return own is None, own is not None and own >= threshold, tuple(conditions)
 
     def expand(
         self, goal: Goal, state: BeliefState, threshold: float, depth: int, used: frozenset, path: tuple, where: str
     ) -> GoalNode:
-        v = goal.veracity(state)
-        node = GoalNode(goal, v)
-        if v >= threshold or goal in path or depth > MAX_DEPTH:
+        node = GoalNode(goal, 0.0)
+        if not self._below(goal, state, threshold, node) or goal in path or depth > MAX_DEPTH:
             return node
         parts = self.parts(goal, state)
+        if self._composite(goal) is not None:  # otherwise parts are None whatever the state
+            self._note("parts", goal, threshold, self._parts_outcome(parts, threshold))
         if parts is not None:
             # §2.2's AND tree: the goal concept's :conditions are subgoals of their own,
             # and skills are sought only for what its :veracity still lacks
@@ -112,7 +226,7 @@ class TaskPlanner:
             node.conditions = [
                 self.expand(c, state, self.threshold, depth + 1, used, inner, where)
                 for c in conditions
-                if c.veracity(state) < self.threshold
+                if self._below(c, state, self.threshold)
             ]
             if own is not None and own >= threshold:
                 return node
@@ -125,12 +239,17 @@ class TaskPlanner:
             if learner is not None and learner(goal, state, used, where):
                 self.learned = True
             return node
-        scored = [(self.processor.skills[i.skill].affordance(i, state), i) for i in candidates]
+        affordances = self._scores(candidates, state)
+        scored = list(zip(affordances, candidates, strict=True))
         runnable = self._best_per_control([(a, i) for a, i in scored if a > 0.0])
+        nodes: list[IntentionNode] = []  # those showing an affordance, refreshed on replay
+        kept = [i for _a, i in runnable] if self._contested(candidates) else None
+        self._note("score", candidates, self._classes(affordances), kept, nodes)
         path = (*path, goal)
         if runnable:
             for a, i in runnable:
                 opt = IntentionNode(i, a, True)
+                nodes.append(opt)
                 if a < self.threshold:
                     opt.subgoals = self.subgoals(i, state, depth, used, path, where)
                 node.options.append(opt)
@@ -147,6 +266,7 @@ class TaskPlanner:
         fallback = None
         for a, i in scored:
             opt = IntentionNode(i, a, False, self.subgoals(i, state, depth, used, path, where))
+            nodes.append(opt)
             if any(sub.executing() for sub in opt.subgoals):
                 node.options.append(opt)
                 return node
@@ -162,8 +282,8 @@ class TaskPlanner:
     def parts(self, goal: Goal, state: BeliefState) -> tuple[float | None, list[Goal]] | None:
         """For a goal on a concept with :conditions: its own :veracity's value (None when
         it has none) and its conditions as goals; None for other goals."""
-        cc = self.processor.inference.by_name.get(goal.predicate)
-        if cc is None or goal.negated or not any(c.is_concept for c in cc.conditions):
+        cc = self._composite(goal)
+        if cc is None:
             return None
         env0 = cc.head.match({"id": goal.id}, {})
         if env0 is None:
@@ -175,8 +295,16 @@ class TaskPlanner:
             return own, conditions
         return None
 
+    def _composite(self, goal: Goal):
+        """The compiled concept of a goal that has concept :conditions, else None."""
+        cc = self.processor.inference.by_name.get(goal.predicate)
+        if cc is None or goal.negated or not any(c.is_concept for c in cc.conditions):
+            return None
+        return cc
+
     def _fail(self, node: GoalNode, goal: Goal, where: str) -> None:
         node.retrieval_failed = True
+        self._note("fail", goal, where)
         if self.on_failure is not None:
             self.on_failure(goal, where)
 
@@ -193,30 +321,55 @@ class TaskPlanner:
             if not cond.is_concept:
                 continue
             sub = goal_of(cond.condition, env)
-            if sub.veracity(state) < self.threshold:
+            if self._below(sub, state, self.threshold):
                 out.append(self.expand(sub, state, self.threshold, depth + 1, used, path, where))
         return out
 
     def retrieve(self, goal: Goal, state: BeliefState, used: frozenset) -> list[Intention]:
-        """Instances of the skills whose target matches the goal, avoiding used controls."""
+        """Instances of the skills whose target matches the goal, avoiding used controls.
+        Worked out once per layout when every such skill's instances depend only on it."""
+        layer = state.layer
+        if layer is not None and layer is self._retrieved_layer:
+            found = self._retrieved.get((goal, used))
+            if found is not None:
+                return found  # no check to record: a replay is for the same layer
         out = []
+        static = layer is not None
         for skill in self.processor.kb.skills_for(goal.predicate, goal.negated):
             cskill = self.processor.skills.get(skill.name)
             if cskill is None:
                 continue
+            static = static and cskill.layout_only(layer)
             out.extend(i for i in cskill.instances(state, goal) if not self.controls_of(i) & used)
+        if static:
+            if layer is not self._retrieved_layer:
+                self._retrieved, self._retrieved_layer = {}, layer
+            self._retrieved[(goal, used)] = out
+        else:
+            self._note("retrieve", goal, used, out)
         return out
 
     def controls_of(self, intention: Intention) -> frozenset:
         """The (entity id, attribute) controls an intention sets."""
-        env = intention.bindings()
-        return frozenset((instantiate(c.entity, env), c.attr) for c in self.processor.skills[intention.skill].controls)
+        out = self._controls_of.get(intention)
+        if out is None:
+            env = intention.bindings()
+            cskill = self.processor.skills[intention.skill]
+            out = self._controls_of[intention] = frozenset(
+                (instantiate(c.entity, env), c.attr) for c in cskill.controls
+            )
+        return out
 
     def _all_controls(self, state: BeliefState) -> set:
         """Every (entity id, attribute) control of the perceived entities."""
         return {
             (e.get("id"), attr) for etype, attr in self.processor.kb.controls for e in state.percepts.get(etype, ())
         }
+
+    def _contested(self, candidates: list[Intention]) -> bool:
+        """Whether two candidates set the same controls (then affordances pick one)."""
+        keys = [self.controls_of(i) for i in candidates]
+        return len(set(keys)) < len(keys)
 
     def _best_per_control(self, scored: list[tuple[float, Intention]]) -> list[tuple[float, Intention]]:
         """Among runnable intentions for one goal, keep the one with the highest

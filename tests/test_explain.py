@@ -180,7 +180,7 @@ def _watch(cycles, *, turn=0.0, progress=lambda c: 1.0):
     parts = {("R1", "move-rate"): [("(a)", 0.05), ("(b)", -0.04)]}
     for c in range(cycles):
         controls = {("R1", "move-rate"): 0.01, ("R1", "turn-rate"): turn}
-        stop, _notices = watch.observe(c, ["(a)", "(b)"], controls, parts, progress(c), {"R1": {"x": c}})
+        stop, _notices = watch.observe(c, ["(a)", "(b)"], controls, parts, lambda c=c: progress(c), {"R1": {"x": c}})
         if stop is not None:
             return c, stop
     return None

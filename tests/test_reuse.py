@@ -3,8 +3,11 @@ predicted reuses that trajectory, shifted by a step, and equals a fresh one."""
 
 from __future__ import annotations
 
+import pytest
+
 from pug.session import bundled, make_session
 from pug.simulate import Simulator
+from pug.task import TaskPlanner
 
 
 def _planning_state():
@@ -73,3 +76,64 @@ def test_searches_back_off_while_they_keep_failing(monkeypatch):
     assert motion.HOPELESS_AFTER == 8
     assert len(searched) == 8 + 3
     assert planner.committed
+
+
+# ---------------------------------------------------------------- task trees
+
+
+def _tree(node):
+    """A goal tree with every number in full, for comparing two planners' trees."""
+    return (
+        node.goal,
+        node.veracity,
+        node.retrieval_failed,
+        [_tree(c) for c in node.conditions],
+        [(o.intention, o.affordance, o.executing, [_tree(s) for s in o.subgoals]) for o in node.options],
+    )
+
+
+@pytest.mark.parametrize(
+    "scenario, kbs",
+    [
+        ("turn-and-approach", ["kb/rover-skills.pug"]),
+        ("avoid-obstacles", ["kb/rover-skills.pug"]),
+        ("cart", ["kb/cart-skills.pug"]),
+        ("approach", []),  # no skill: a retrieval failure every cycle
+    ],
+)
+def test_a_reused_task_tree_equals_a_fresh_expansion_every_cycle(scenario, kbs):
+    session = make_session(bundled(f"scenarios/{scenario}.pug"), [bundled(k) for k in kbs], learn=False)
+    agent = session.agent
+    failures, fresh_failures = [], []
+    agent.task.on_failure = lambda goal, where: failures.append((goal, where))
+    while agent.result is None:
+        state = agent.inference.infer(agent.world.perceive())
+        fresh = TaskPlanner(
+            agent.processor, on_failure=lambda g, w: fresh_failures.append((g, w)), threshold=agent.threshold
+        )
+        failures.clear()
+        fresh_failures.clear()
+        kept = agent.task.plan(agent.goals, state, agent.threshold)
+        assert [_tree(t) for t in kept] == [_tree(t) for t in fresh.plan(agent.goals, state, agent.threshold)]
+        assert failures == fresh_failures  # retrieval failures are reported on reuse too
+        agent.step()
+    assert agent.task.reused > agent.result.cycles // 2  # the point: most cycles reuse the tree
+
+
+def test_a_tree_is_expanded_afresh_when_an_affordance_changes_its_class():
+    """A skill waiting at affordance 0 that becomes runnable changes the tree's shape."""
+    session = make_session(bundled("scenarios/turn-and-approach.pug"), [bundled("kb/rover-skills.pug")], learn=False)
+    agent = session.agent
+    state = agent.inference.infer(agent.world.perceive())
+    planner = TaskPlanner(agent.processor, threshold=agent.threshold)
+    before = planner.plan(agent.goals, state, agent.threshold)
+    facing = {t: [dict(r) for r in rows] for t, rows in state.percepts.items()}
+    facing["object"][0]["angle"] = 0.0  # the target straight ahead: move-to is afforded in full
+    now = agent.inference.infer(facing)
+    after = planner.plan(agent.goals, now, agent.threshold)
+    assert planner.reused == 0
+    assert [_tree(t) for t in after] == [
+        _tree(t)
+        for t in TaskPlanner(agent.processor, threshold=agent.threshold).plan(agent.goals, now, agent.threshold)
+    ]
+    assert [_tree(t) for t in after] != [_tree(t) for t in before]
