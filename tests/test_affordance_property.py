@@ -9,6 +9,12 @@
     a full step (S x M) when nothing else moves the target (a target that drifts by
     itself, a room leaking heat, may be raised by a full step a weaker one cannot beat).
 
+The veracity judged is the target belief's, except for a target concept with
+:conditions: there it is the concept's own :veracity, the node of §2.2's AND tree the
+skill serves (its conditions are subgoals with skills of their own; docs/semantics.md,
+"A target's :conditions"). The executed step is always the one the agent takes, with
+the belief's veracity in S x M x (1 - V).
+
 States are drawn around each scenario's entities: a state of the learning run (its
 start, or one on the way to the goal), then a walk of the kb's processes under random
 control values held for a few steps at a time (so the walk goes somewhere rather than
@@ -33,6 +39,7 @@ from pug.errors import PugError
 from pug.session import make_session
 from pug.state import StateProcessor
 from pug.syntax import ast
+from pug.task import TaskPlanner
 from pug.worlds.process import ProcessWorld
 
 SEGMENTS = 6  # a walk holds up to this many control vectors ...
@@ -43,11 +50,8 @@ TINY = 1e-6  # an affordance this small cannot promise a rise that rounding woul
 # domains the learner solves whose learned skills break the promise
 CHAIN = "case 7: a chain's affordance judges the step after next (lookahead), which one step alone may not show"
 PROPERTY_GAPS: dict[str, str] = {
-    "two-rooms": "case 5: the wall's ^between/^and links are lost, so both ends' terms are summed",
     "joint": CHAIN,
     "reservoir": CHAIN,
-    "bath": "case 6: the tap's affordance judges bath-ready's own :veracity; when its condition"
-    " bath-warm is the lower, a deeper bath does not raise the belief",
 }
 
 
@@ -61,6 +65,15 @@ class Learned:
     skills: list[str]
     starts: list[dict]  # where walks begin: the states of the learning run
     controls: list[tuple[object, str, float]]  # (entity id, attribute, max)
+    planner: TaskPlanner  # reads a goal's own :veracity apart from its :conditions
+
+    def served(self, goal, state) -> float:
+        """The veracity a skill for `goal` promises to raise: the belief's, or for a
+        concept with :conditions its own :veracity (the AND tree's node)."""
+        parts = self.planner.parts(goal, state)
+        if parts is not None and parts[0] is not None:
+            return parts[0]
+        return goal.veracity(state)
 
 
 _CACHE: dict[Path, Learned] = {}
@@ -83,7 +96,10 @@ def prepare(session, skills: list[str]) -> Learned:
         for e in start.get(etype, ())
         if attr in e
     ]
-    return Learned(session.scenario.name, kb, world, inference, StateProcessor(kb, inference), skills, starts, controls)
+    processor = StateProcessor(kb, inference)
+    return Learned(
+        session.scenario.name, kb, world, inference, processor, skills, starts, controls, TaskPlanner(processor)
+    )
 
 
 def learned(domain: Path) -> Learned:
@@ -139,23 +155,23 @@ def judge(d: Learned, percepts: dict) -> int:
         cskill = d.processor.skills[name]
         for intention in cskill.instances(state):
             target = intention.target
-            before = target.veracity(state)
+            before = d.served(target, state)
             if not 1e-9 < before < 1.0 - 1e-9:
                 continue
             affordance = cskill.affordance(intention, state)
             executed = d.processor.controls([intention], state)
-            after = target.veracity(d.inference.infer(step(d, percepts, executed)))
+            after = d.served(target, d.inference.infer(step(d, percepts, executed)))
             where = (name, intention.text(), percepts, affordance, before, after)
             judged += 1
             if affordance > TINY:
                 assert after > before + GAINED, ("affordance > 0 but the step does not help", where)
             elif affordance == 0.0:
                 assert after <= before + GAINED, ("affordance 0 but the executed step helps", where)
-                still = target.veracity(d.inference.infer(step(d, percepts, {})))
+                still = d.served(target, d.inference.infer(step(d, percepts, {})))
                 if abs(still - before) <= GAINED:  # nothing else moves the target
                     env = intention.bindings()
                     full = {(instantiate(c.entity, env), c.attr): c.sign * c.max for c in cskill.controls}
-                    after_full = target.veracity(d.inference.infer(step(d, percepts, full)))
+                    after_full = d.served(target, d.inference.infer(step(d, percepts, full)))
                     assert after_full <= before + GAINED, ("affordance 0 but a full step helps", where, after_full)
     return judged
 

@@ -26,7 +26,7 @@ import dataclasses
 from pug import scope
 from pug.beliefs import BeliefState
 from pug.learn.analyse import Choice, choose
-from pug.learn.build import build, skill_name, unique
+from pug.learn.build import build, kept_elements, skill_name, unique
 from pug.learn.output import HEADER, learned_source, write_learned
 from pug.learn.retrieve import Control, Retrieval, applicable, retrieve
 from pug.learn.target import LearningFailure, Target, analyse_target, lookahead
@@ -140,7 +140,8 @@ class Learner:
             )
         choices, reasons, known = [], [], False
         for control in allowed:
-            role = _role(control.entity_var, target.head_ids, control.entity_type, retrieval.elements)
+            shape = kept_elements(target, retrieval, control)  # the skill's elements, as build keeps them
+            role = _role(control.entity_var, target.head_ids, control.entity_type, shape)
             base = (target.name, target.negated, role, control.attr)
             signs = {s for s in (1.0, -1.0) if (*base, s) in self.keys}
             choice = choose(self.kb, target, retrieval, control, env, signs)
@@ -194,18 +195,36 @@ def _excluded(control: Control, env: dict, exclude: frozenset) -> bool:
 def _role(entity_var: str | None, head_ids, entity_type: str, elements) -> object:
     """Which entity a control belongs to, relative to the target: a position in the
     target's ^id, else its type and its links to the target's ids (the pump whose
-    ^from is the tank is not the pump whose ^to is) and its constants (^side left)."""
+    ^from is the tank is not the pump whose ^to is) and its constants (^side left);
+    with the shape of the skill's other elements (a room that is a wall's ^and is not
+    one that is its ^between: the two skills apply to different rooms)."""
+    kinds = {_id_of(p): p.type for p in elements}
+
+    def links(p) -> tuple:
+        out = set()
+        for s in p.slots:
+            if s.attr == "id":
+                continue
+            if isinstance(s.value, ast.Var) and s.value.name in head_ids:
+                out.add((s.attr, head_ids.index(s.value.name)))
+            elif isinstance(s.value, ast.Var) and s.value.name in kinds:
+                out.add((s.attr, kinds[s.value.name]))
+            elif isinstance(s.value, (ast.Sym, ast.Num, ast.Str)):
+                out.add((s.attr, str(s.value)))  # the left wiper is not the right one
+        return tuple(sorted(out))
+
+    others = tuple(
+        sorted((p.type, links(p)) for p in elements if _id_of(p) not in head_ids and _id_of(p) != entity_var)
+    )
     if entity_var in head_ids:
-        return head_ids.index(entity_var)
-    links = set()
-    for p in elements:
-        if p.type == entity_type and p.get("id") == ast.Var(entity_var):
-            for s in p.slots:
-                if s.attr != "id" and isinstance(s.value, ast.Var) and s.value.name in head_ids:
-                    links.add((s.attr, head_ids.index(s.value.name)))
-                elif s.attr != "id" and isinstance(s.value, (ast.Sym, ast.Num, ast.Str)):
-                    links.add((s.attr, str(s.value)))  # the left wiper is not the right one
-    return (entity_type, tuple(sorted(links)))
+        return (head_ids.index(entity_var), others)
+    mine = next((p for p in elements if p.type == entity_type and _id_of(p) == entity_var), None)
+    return (entity_type, links(mine) if mine is not None else (), others)
+
+
+def _id_of(p: ast.Pattern) -> str | None:
+    v = p.get("id")
+    return v.name if isinstance(v, ast.Var) else None
 
 
 def skill_key(skill: ast.Skill) -> tuple | None:

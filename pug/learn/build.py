@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from pug import algebra
 from pug.learn.analyse import Choice
-from pug.learn.retrieve import Retrieval, fresh
+from pug.learn.retrieve import Control, Retrieval, fresh
 from pug.learn.target import Target
 from pug.scope import free_vars
 from pug.syntax import ast
@@ -74,7 +74,7 @@ def build(
     used = set()
     for b in binds:
         used |= free_vars(b.expr)
-    keep = _kept(retrieval.elements, used, target.head_ids, g.control.entity_var)
+    keep = kept_elements(target, retrieval, g.control)
     target_id = target.concept.head.get("id")
     # the controlled entity joins the ids when the target does not name it: each of two
     # taps feeding one shower is then an intention of its own, judged by its own affordance
@@ -118,17 +118,60 @@ def _id(p: ast.Pattern) -> str | None:
     return v.name if isinstance(v, ast.Var) else None
 
 
-def _kept(elements, used: set[str], head_ids, control_var: str) -> list[ast.Pattern]:
-    """Elements carrying the head's ids, the control's entity, a used attribute, or
-    linking to a kept element (so `^room ?r` keeps its heater)."""
-    keep = [
+def kept_elements(target: Target, retrieval: Retrieval, control: Control) -> list[ast.Pattern]:
+    """The affordance's elements, in the merged order: those carrying the head's ids or
+    the control's entity, every element a process term of the affordance stands on
+    (§4.2 puts the attributes {B} of the processes in the skill's :elements), and any
+    other that reads an attribute the affordance uses. A term's elements include
+    those that only *link* others: the wall whose ^between and ^and name the two rooms
+    it couples, so the learned skill applies only where such a wall is. The terms are
+    those of drift and of the processes this control drives; others rest."""
+    on = {i for inst in retrieval.instances if not inst.controls or inst.drives(control) for i in inst.uses}
+    used = free_vars(target.core) | free_vars(target.veracity)
+    for inst in retrieval.instances:
+        if not inst.controls or inst.drives(control):
+            for _v, delta in inst.increments:
+                used |= free_vars(delta)
+    used -= {v for inst in retrieval.instances for v, _c in inst.controls}
+    kept = [
         p
-        for p in elements
-        if _id(p) in head_ids
-        or _id(p) == control_var
+        for i, p in enumerate(retrieval.elements)
+        if i in on
+        or _id(p) in target.head_ids
+        or _id(p) == control.entity_var
         or any(isinstance(s.value, ast.Var) and s.value.name in used for s in p.slots if s.attr != "id")
     ]
-    return [p for p in elements if p in keep]
+    own = len(target.elements)  # the target's own come first, in the user's order
+    return kept[:own] + _by_distance(kept[:own], kept[own:])
+
+
+def _by_distance(own: list[ast.Pattern], extra: list[ast.Pattern]) -> list[ast.Pattern]:
+    """The extra elements by how many links away from the target's own they are, then
+    type and attributes: an order that does not depend on the order of any process's
+    :elements (the heater and the wall next to the room, then the room beyond the wall)."""
+
+    def refs(p: ast.Pattern) -> set[str]:
+        return {s.value.name for s in p.slots if s.attr != "id" and isinstance(s.value, ast.Var)}
+
+    rank: dict[int, int] = {}
+    ids = {_id(p) for p in own}  # ids reached so far ...
+    named = set().union(*map(refs, own))  # ... and the ids their slots name
+    level = 1
+    while len(rank) < len(extra):
+        now = [k for k, p in enumerate(extra) if k not in rank and (_id(p) in named or refs(p) & ids)]
+        if not now:
+            break
+        for k in now:
+            rank[k] = level
+            ids.add(_id(extra[k]))
+            named |= refs(extra[k])
+        level += 1
+
+    def key(k: int):
+        p = extra[k]
+        return (rank.get(k, level), p.type, tuple(sorted(s.attr for s in p.slots)))
+
+    return [extra[k] for k in sorted(range(len(extra)), key=key)]
 
 
 def _pruned(p: ast.Pattern, used: set[str], keep: list[ast.Pattern]) -> ast.Pattern:

@@ -13,6 +13,7 @@ their own controls. Pure: it returns the merged elements and the instances.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 from pug import algebra
@@ -234,8 +235,12 @@ def applicable(
     own = list(range(len(target.elements)))
 
     def match(indices: list[int]) -> dict | None:
+        # of several matches (two belts feeding one station) the one first by its
+        # bindings, not by the order of the percepts: the learned bound is then the
+        # same whatever order the scenario lists its entities in
         patterns = tuple(CPattern(retrieval.elements[i]) for i in indices)
-        return next(iter(match_elements(patterns, percepts, env0)), None)
+        found = match_elements(patterns, percepts, env0)
+        return min(found, key=lambda e: sorted((k, str(v)) for k, v in e.items()), default=None)
 
     needed = list(own)
     env = match(needed)
@@ -252,7 +257,10 @@ def applicable(
         if found is not None:
             needed, env = trial, found
             kept.append(inst)
-    elements = tuple(p for i, p in enumerate(retrieval.elements) if i in needed)
+    order = [i for i in range(len(retrieval.elements)) if i in needed]
+    where = {old: new for new, old in enumerate(order)}  # `uses` index the restricted elements
+    elements = tuple(retrieval.elements[i] for i in order)
+    kept = [dataclasses.replace(inst, uses=tuple(sorted(where[i] for i in inst.uses))) for inst in kept]
     return Retrieval(elements, tuple(kept), retrieval.taken), env
 
 

@@ -54,6 +54,19 @@ def analyse_target(kb: KnowledgeBase, goal: Goal) -> Target:
         raise LearningFailure(f"{goal.text()}: concept '{concept.name}' has no ^id variables in its head")
     full = algebra.inline_binds(concept.veracity, concept.binds)
     core, veracity, functions = _as_functions(kb, concept.name, algebra.graded_core(full), algebra.clip01(full))
+    taken = set()  # T's binds are inlined into its functions, so only element variables stay
+    for p in (concept.head, *concept.elements):
+        taken |= set(scope.pattern_vars(p))
+    elements = concept.elements
+    if not goal.negated and concept.conditions:
+        # the control step S x M x (1 - V) reads the *belief's* V, the least of the own
+        # :veracity and the conditions' (docs/semantics.md, "A target's :conditions")
+        items = [(p.type, {s.attr: s.value for s in p.slots}) for p in elements]
+        parts, more = _conditions_veracity(kb, concept.conditions, {}, items, taken, ())
+        if parts:
+            veracity = ast.Call("min", (veracity, *parts))
+            functions = (*functions, *(f for f in more if f not in functions))
+            elements = tuple(ast.Pattern(t, tuple(ast.Slot(a, v) for a, v in sl.items())) for t, sl in items)
     if goal.negated:
         core = ast.Call("-", (ast.Num(1.0), core))
         veracity = ast.Call("-", (ast.Num(1.0), veracity))
@@ -65,16 +78,13 @@ def analyse_target(kb: KnowledgeBase, goal: Goal) -> Target:
                     reads.setdefault(var, (i, slot.attr))
     if not reads:
         raise LearningFailure(f"{goal.text()}: the veracity of '{concept.name}' reads no attribute of its elements")
-    taken = set()  # T's binds are inlined into its functions, so only element variables stay
-    for p in (concept.head, *concept.elements):
-        taken |= set(scope.pattern_vars(p))
     return Target(
         concept=concept,
         negated=goal.negated,
         head_ids=head_ids,
         core=core,
         veracity=veracity,
-        elements=concept.elements,
+        elements=elements,
         reads=tuple((v, i, a) for v, (i, a) in sorted(reads.items())),
         taken=frozenset(taken),
         functions=functions,
@@ -99,6 +109,91 @@ def _as_functions(kb: KnowledgeBase, name: str, core: ast.Expr, veracity: ast.Ex
             new.append(fn)
         calls.append(ast.Call(fname, tuple(ast.Var(p) for p in params)))
     return calls[0], calls[1], tuple(new)
+
+
+def _conditions_veracity(kb: KnowledgeBase, conditions, names: dict, items: list, taken: set, seen: tuple):
+    """The veracities of a concept's :conditions as expressions over the target's
+    elements `items` (type, attribute -> value), which gain the slots they read
+    (``^temperature ?c`` on the tub); `names` maps the concept's variables to the
+    target's. A condition whose entities are not the target's own elements (it would
+    need a join of its own) or that is a percept pattern is left out: it holds, or
+    not, whenever the belief does. Returns (expressions, new functions)."""
+    parts: list[ast.Expr] = []
+    functions: list[ast.Function] = []
+    for cond in conditions:
+        negated = isinstance(cond, ast.Not)
+        pattern = cond.pattern if negated else cond
+        cc = kb.concepts.get(pattern.type)
+        if cc is None or cc.name in seen:
+            continue
+        trial = [(t, dict(sl)) for t, sl in items]
+        mine = _unify_condition(cc, algebra.rename_pattern(pattern, _var_names(names)), trial, taken)
+        if mine is None:
+            continue
+        own: list[ast.Expr] = []
+        if cc.veracity is not None:
+            full = algebra.inline_binds(cc.veracity, cc.binds)
+            _core, v, new = _as_functions(kb, cc.name, algebra.graded_core(full), algebra.clip01(full))
+            own.append(algebra.substitute(v, mine))
+            functions += [f for f in new if f.name.endswith("-v")]
+        deeper, new = _conditions_veracity(kb, cc.conditions, mine, trial, taken, (*seen, cc.name))
+        own += deeper
+        functions += new
+        if not own:
+            continue
+        v = own[0] if len(own) == 1 else ast.Call("min", tuple(own))
+        parts.append(ast.Call("-", (ast.Num(1.0), v)) if negated else v)
+        items[:] = trial
+    return parts, tuple(functions)
+
+
+def _var_names(names: dict) -> dict[str, str]:
+    return {k: v.name for k, v in names.items() if isinstance(v, ast.Var)}
+
+
+def _unify_condition(cc: ast.Concept, pattern: ast.Pattern, items: list, taken: set) -> dict | None:
+    """cc's variables -> the target's, its elements found among the target's by ^id
+    (slots it reads are added to them), or None when that cannot be done."""
+    head, mine = cc.head.get("id"), pattern.get("id")
+    heads = head.items if isinstance(head, ast.Tuple) else (head,)
+    given = mine.items if isinstance(mine, ast.Tuple) else (mine,)
+    if len(heads) != len(given) or not all(
+        isinstance(h, ast.Var) and isinstance(g, ast.Var) for h, g in zip(heads, given, strict=True)
+    ):
+        return None
+    names: dict[str, ast.Expr] = {h.name: g for h, g in zip(heads, given, strict=True)}
+    for e in cc.elements:
+        ident = e.get("id")
+        if not isinstance(ident, ast.Var) or ident.name not in names:
+            return None
+        slots = next((sl for t, sl in items if t == e.type and sl.get("id") == names[ident.name]), None)
+        if slots is None:
+            return None
+        for slot in e.slots:
+            if slot.attr == "id":
+                continue
+            have = slots.get(slot.attr)
+            if isinstance(slot.value, ast.Var):
+                if slot.value.name in names:
+                    if have != names[slot.value.name]:
+                        return None
+                elif isinstance(have, ast.Var):
+                    names[slot.value.name] = have
+                elif have is None:
+                    names[slot.value.name] = slots[slot.attr] = ast.Var(_fresh(slot.value.name, taken))
+                else:
+                    return None
+            elif have != slot.value:
+                return None
+    return names
+
+
+def _fresh(base: str, taken: set) -> str:
+    name, n = base, 2
+    while name in taken:
+        name, n = f"{base}{n}", n + 1
+    taken.add(name)
+    return name
 
 
 def lookahead(target: Target, elements: tuple[ast.Pattern, ...], drift: dict[str, list[ast.Expr]], taken) -> Target:
