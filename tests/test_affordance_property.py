@@ -15,6 +15,12 @@ skill serves (its conditions are subgoals with skills of their own; docs/semanti
 "A target's :conditions"). The executed step is always the one the agent takes, with
 the belief's veracity in S x M x (1 - V).
 
+A chain's skill (control -> rate -> level, pug/learn/chain.py) promises progress at its
+horizon, the level's rest point (§7 "deeper lookahead", docs/semantics.md): there the
+judged quantity is its affordance's ``?now``, the target's core where the level comes
+to rest if the rate is braked from this state, read before and after the world's step
+(the world's processes, not the learned expression, make the step).
+
 States are drawn around each scenario's entities: a state of the learning run (its
 start, or one on the way to the goal), then a walk of the kb's processes under random
 control values held for a few steps at a time (so the walk goes somewhere rather than
@@ -34,8 +40,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_domains import DOMAINS, LEARNER_GAPS
 
-from pug.beliefs import Inference, instantiate
+from pug.beliefs import CPattern, Inference, instantiate, match_elements
 from pug.errors import PugError
+from pug.expr import FunctionLibrary, compile_expr
 from pug.session import make_session
 from pug.state import StateProcessor
 from pug.syntax import ast
@@ -48,10 +55,7 @@ GAINED = 1e-12  # a rise smaller than this is rounding, not progress
 TINY = 1e-6  # an affordance this small cannot promise a rise that rounding would show
 
 # domains the learner solves whose learned skills break the promise
-CHAIN = "case 7: a chain's affordance judges the step after next (lookahead), which one step alone may not show"
 PROPERTY_GAPS: dict[str, str] = {
-    "joint": CHAIN,
-    "reservoir": CHAIN,
 }
 
 
@@ -144,6 +148,24 @@ def check_promise(d: Learned, begin: int, walk: list[tuple[list[float], int]]) -
     return judged
 
 
+def horizon(d: Learned, skill: str):
+    """For a chain's skill, the quantity its affordance promises to raise: a function of
+    (intention, percepts) giving the affordance's ?now there (the target's core at the
+    level's rest point); None for a one-step skill (the served veracity is judged)."""
+    concept = d.kb.concepts[d.kb.skills[skill].conditions[0].type]
+    now = concept.binds[0].expr if concept.binds else None
+    if not (isinstance(now, ast.Call) and now.op.endswith("-rest")):
+        return None
+    fn = compile_expr(now, FunctionLibrary(d.kb.functions))
+    patterns = tuple(CPattern(p) for p in concept.elements)
+
+    def at(intention, percepts: dict) -> float:
+        env = next(match_elements(patterns, percepts, intention.bindings()))
+        return fn(env)
+
+    return at
+
+
 def judge(d: Learned, percepts: dict) -> int:
     """Check the promise for every learned skill's instances in one state."""
     try:
@@ -153,25 +175,30 @@ def judge(d: Learned, percepts: dict) -> int:
     judged = 0
     for name in d.skills:
         cskill = d.processor.skills[name]
+        rest = horizon(d, name)
         for intention in cskill.instances(state):
             target = intention.target
-            before = d.served(target, state)
-            if not 1e-9 < before < 1.0 - 1e-9:
+            if not 1e-9 < d.served(target, state) < 1.0 - 1e-9:
                 continue
+
+            def measure(p: dict, intention=intention, target=target, rest=rest) -> float:
+                return rest(intention, p) if rest else d.served(target, d.inference.infer(p))
+
+            before = measure(percepts)
             affordance = cskill.affordance(intention, state)
             executed = d.processor.controls([intention], state)
-            after = d.served(target, d.inference.infer(step(d, percepts, executed)))
+            after = measure(step(d, percepts, executed))
             where = (name, intention.text(), percepts, affordance, before, after)
             judged += 1
             if affordance > TINY:
                 assert after > before + GAINED, ("affordance > 0 but the step does not help", where)
             elif affordance == 0.0:
                 assert after <= before + GAINED, ("affordance 0 but the executed step helps", where)
-                still = d.served(target, d.inference.infer(step(d, percepts, {})))
+                still = measure(step(d, percepts, {}))
                 if abs(still - before) <= GAINED:  # nothing else moves the target
                     env = intention.bindings()
                     full = {(instantiate(c.entity, env), c.attr): c.sign * c.max for c in cskill.controls}
-                    after_full = d.served(target, d.inference.infer(step(d, percepts, full)))
+                    after_full = measure(step(d, percepts, full))
                     assert after_full <= before + GAINED, ("affordance 0 but a full step helps", where, after_full)
     return judged
 

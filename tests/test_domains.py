@@ -31,7 +31,6 @@ NAMES = [p.stem for p in DOMAINS]
 
 # domain -> what the learner on main lacks for it (the case of issue 9)
 LEARNER_GAPS: dict[str, str] = {
-    "momentum": "case 7: control -> rate -> level",
     "kiln": "case 2/6/7: heat through a chain, then cool",
 }
 
@@ -43,6 +42,13 @@ NEVER_SET: dict[str, list[tuple[str, str]]] = {
     "heater-link-reordered": [("H1", "power")],
     "puck": [("P1", "thrust")],
     "puck-reordered": [("P1", "thrust")],
+}
+
+
+# chains (case 7) that must stop at the goal: (level entity, its attribute, mark entity,
+# its attribute, how far past the mark the goal's region reaches)
+STOPS: dict[str, tuple[str, str, str, str, float]] = {
+    "momentum": ("C1", "position", "M1", "position", 0.04),
 }
 
 
@@ -176,6 +182,40 @@ def test_a_reload_reaches_the_goal_without_learning(domain, learned, tmp_path):
     r = pug("run", domain, "--kb", out, "--no-learn", "-q", trace=tmp_path / "t.jsonl")
     assert _reached(r), (r.output, r.summary)
     assert not r.learned_events()
+
+
+def overshoot(records: list[dict], stop: tuple[str, str, str, str, float]) -> float:
+    """How far the level went past the mark, on the far side from where it started."""
+    level, attr, mark, mark_attr, _tol = stop
+    cycles = [r["entities"] for r in records if r["type"] == "cycle"]
+    goal = cycles[0][mark][mark_attr]
+    side = 1.0 if goal >= cycles[0][level][attr] else -1.0
+    return max(side * (e[level][attr] - goal) for e in cycles)
+
+
+@pytest.mark.parametrize("domain", [p for p in params() if p.values[0].stem in STOPS])
+def test_a_chain_stops_at_the_goal_without_overshooting(domain, learned):
+    """Case 7: learned through control -> rate -> level, the skills brake in time: the
+    level never passes the mark by more than the goal's own region reaches."""
+    outcome, _ = learned(domain)
+    assert _reached(outcome), "learning did not reach the goal"
+    stop = STOPS[domain.stem]
+    assert overshoot(outcome.records, stop) <= stop[4]
+
+
+@pytest.mark.parametrize("mark", [-2.5, -0.7, 0.4, 1.6, 2.9])
+def test_the_cart_parks_at_any_mark_without_overshooting(mark, tmp_path):
+    """momentum.pug with the mark elsewhere, learned from scratch each time."""
+    scenario = tmp_path / "mark.pug"
+    scenario.write_text(
+        f'(include "{HERE / "momentum.pug"}")\n(scenario elsewhere :world process\n'
+        f"  :entities ((cart ^id C1 ^position 0.0 ^velocity 0.0) (mark ^id M1 ^position {mark}))\n"
+        "  :goals ((parked ^id (C1 M1))) :max-cycles 300)\n"
+    )
+    r = pug("learn", scenario, "-o", tmp_path / "learned.pug", "-q", trace=tmp_path / "t.jsonl")
+    assert _reached(r), (r.output, r.summary)
+    stop = STOPS["momentum"]
+    assert overshoot(r.records, stop) <= stop[4]
 
 
 def _forms_only(text: str) -> list[str]:

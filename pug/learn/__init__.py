@@ -27,6 +27,7 @@ from pug import scope
 from pug.beliefs import BeliefState
 from pug.learn.analyse import Choice, choose
 from pug.learn.build import build, kept_elements, skill_name, unique
+from pug.learn.chain import settle
 from pug.learn.output import HEADER, learned_source, write_learned
 from pug.learn.retrieve import Control, Retrieval, applicable, retrieve
 from pug.learn.target import LearningFailure, Target, analyse_target, lookahead
@@ -113,6 +114,10 @@ class Learner:
         """(skill, affordance concept, new functions) for each control worth a skill."""
         target = analyse_target(self.kb, goal)
         retrieval = retrieve(self.kb, target, goal.text())
+        # a chain whose level a rate moves: judge the target where the level comes to rest
+        chain = settle(self.kb, target, retrieval, goal.text())
+        if chain is not None:
+            target, retrieval = chain.target, chain.retrieval
         while not retrieval.controls() and target.ahead < MAX_AHEAD:
             # a chain: no control changes what the target reads, but drift may carry a
             # rate some control changes; look one step further ahead (docs/learning.md)
@@ -151,7 +156,7 @@ class Learner:
                 else:
                     reasons.append(f"^{control.attr}: {choice}")
                 continue
-            choices.append((base, choice))
+            choices.append((base, chain.graded(self.kb, choice, env) if chain is not None else choice))
         if not choices and not known:
             raise LearningFailure(f"{goal.text()}: no control can raise '{target.name}' ({'; '.join(reasons)})")
         # what the state calls for: the controls that help now; only when none does

@@ -1,0 +1,166 @@
+"""Chains of processes, control -> rate -> level (beyond the paper: §7 "deeper lookahead").
+
+A *level* is an attribute the target's core reads that only drift changes (processes no
+control drives), by an increment g that reads a *rate* some control changes: a cart's
+position moved by its velocity, a reservoir's level by a gate's opening. In one step a
+control changes only the rate, so a one-step affordance cannot see the level move, and
+a goal that must also stop there (parked at a mark, at rest) is lowered by every step
+that gets the rate going. `settle` judges such a target at its *rest point*: where the
+level comes to rest if, from the state at hand, the rate is braked to 0 at a constant
+deceleration a. With g evaluated at the mean rate of the braking (R/2), the level moves
+
+    L_rest = L + g(R) + (|R| / a) * g(R / 2)
+
+and every rate the core reads is 0 there. The deceleration is half the strength the
+skill's control step would have with the rate at rest here (§3.1: |b| x M x (1 - V), b
+the rate's gain per unit of control): under §3.1 the braking weakens in proportion to
+the remaining error, and a constant deceleration reaches the same stopping point as
+one proportional to the distance left when it is half the initial one (v^2 = 2 (c e / 2) e
+= c e^2). The projection ignores the rate's own drift (friction helps braking). The core at
+the rest point becomes the function ``*T-rest``; the analysis then runs on it as on any
+core, so an affordance > 0 promises that one executed step raises the target at its
+rest point (docs/semantics.md, §7). Pure: returns a new `Target` and its retrieval.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from pug import algebra
+from pug.expr import FunctionLibrary, compile_expr
+from pug.learn.analyse import Choice, maximise, ranges
+from pug.learn.retrieve import Retrieval, retrieve
+from pug.learn.target import Target, lookahead
+from pug.memory import KnowledgeBase
+from pug.scope import free_vars
+from pug.syntax import ast
+
+FLOOR = 0.01  # the least error signal 1 - V the projection brakes with (V = 1 would never stop)
+
+
+@dataclass(frozen=True, slots=True)
+class Chain:
+    """A target judged at its rest point, its retrieval, and the rates braked to 0."""
+
+    target: Target
+    retrieval: Retrieval
+    rates: frozenset[str]
+
+    def graded(self, kb: KnowledgeBase, choice: Choice, env: dict) -> Choice:
+        """The choice with ?umax the largest change a full step makes *from rest* (every
+        rate of the chain at 0) over the reachable range: the affordance is 1 when a
+        step moves the target at rest as much as a step from rest can (a brake's step
+        from rest only loses, so its size, not its sign, sets the scale). Over the
+        whole range the rest point's distance grows with the square of the rate, so
+        the largest gain there is reached only at absurd speeds and would leave every
+        real step a grade near 0."""
+        g = choice.gains
+        library = FunctionLibrary({**kb.functions, **{f.name: f for f in self.target.functions}})
+        box = ranges(kb, self.target, self.retrieval, env)
+        at_rest = {r: 0.0 for r in self.rates}
+        box.update({r: (0.0, 0.0) for r in self.rates if r in box})
+        full = compile_expr(ast.Call("abs", (ast.Call("-", (g.full_next, g.now)),)), library)
+        umax = maximise(full, box, {**env, **at_rest})
+        return dataclasses.replace(choice, umax=float(f"{umax:.6g}")) if umax > 0.0 else choice
+
+
+def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: str) -> Chain | None:
+    """The target judged at its rest point, or None when it reads no level of a chain."""
+    levels = _levels(target, retrieval)
+    if not levels:
+        return None
+    ahead = lookahead(target, retrieval.elements, {v: [g] for v, g in levels.items()}, retrieval.taken)
+    deeper = retrieve(kb, ahead, goal_text)  # what changes the rates the levels' drift reads
+    rates: dict[str, str] = {}  # level -> its rate
+    strength: list[ast.Expr] = []
+    for level, g in levels.items():
+        candidates = [r for r in sorted(free_vars(g) - {level}) if _gains(deeper, r)]
+        if len(candidates) != 1:
+            return None  # a drift reading several driven rates: beyond this projection
+        rates[level] = candidates[0]
+        strength += _gains(deeper, candidates[0])
+    at_rest = {r: ast.Num(0.0) for r in rates.values()}
+    error = ast.Call("-", (ast.Num(1.0), algebra.substitute(target.veracity, at_rest)))
+    decel = ast.Call(
+        "*",
+        (ast.Num(0.5), _max(strength), ast.Call("max", (ast.Num(FLOOR), error))),
+    )
+    mapping: dict[str, ast.Expr] = dict(at_rest)
+    for level, g in levels.items():
+        r = ast.Var(rates[level])
+        half = algebra.substitute(g, {r.name: ast.Call("*", (ast.Num(0.5), r))})
+        braking = ast.Call("/", (ast.Call("*", (ast.Call("abs", (r,)), half)), decel))
+        mapping[level] = ast.Call("+", (ast.Var(level), g, braking))
+    core = algebra.fold(algebra.substitute(target.core, mapping))
+    core, functions = _as_function(kb, target, core)
+    rest = _with_core(target, core, deeper.elements, deeper.taken, functions)
+    return Chain(rest, retrieve(kb, rest, goal_text), frozenset(rates.values()))
+
+
+def _levels(target: Target, retrieval: Retrieval) -> dict[str, ast.Expr]:
+    """Variables the core reads that only drift changes, by an increment reading
+    something else: variable -> summed increment."""
+    out: dict[str, ast.Expr] = {}
+    for var, _i, _attr in target.reads:
+        changers = [(inst, d) for inst in retrieval.instances for v, d in inst.increments if v == var]
+        if not changers or any(inst.controls for inst, _d in changers):
+            continue
+        g = algebra.fold(ast.Call("+", tuple(d for _inst, d in changers))) if len(changers) > 1 else changers[0][1]
+        if free_vars(g) - {var}:
+            out[var] = g
+    return out
+
+
+def _gains(retrieval: Retrieval, rate: str) -> list[ast.Expr]:
+    """|b| x M for each control that changes `rate`: how much one full step of it moves
+    the rate (the increment at S x M minus the increment at rest)."""
+    out = []
+    for inst in retrieval.instances:
+        for var, delta in inst.increments:
+            if var != rate:
+                continue
+            for cvar, control in inst.controls:
+                if cvar not in free_vars(delta):
+                    continue
+                full = algebra.substitute(delta, {cvar: ast.Num(control.max)})
+                rest = algebra.substitute(delta, {cvar: ast.Num(0.0)})
+                step = algebra.fold(ast.Call("-", (full, rest)))
+                out.append(ast.Num(abs(step.value)) if isinstance(step, ast.Num) else ast.Call("abs", (step,)))
+    return out
+
+
+def _max(exprs: list[ast.Expr]) -> ast.Expr:
+    return exprs[0] if len(exprs) == 1 else ast.Call("max", tuple(exprs))
+
+
+def _as_function(kb: KnowledgeBase, target: Target, core: ast.Expr):
+    """The rest-point core as a call of ``*T-rest`` over the variables it reads, so the
+    affordance names it (its definition is learned with the skill)."""
+    params = tuple(sorted(free_vars(core)))
+    taken = set(kb.functions) | {f.name for f in target.functions}
+    base = f"*{target.name}{'-not' if target.negated else ''}-rest"
+    name, n = base, 2
+    while name in taken and kb.functions.get(name) != ast.Function(name, params, core):
+        name, n = f"{base}-{n}", n + 1
+    fn = ast.Function(name, params, core)
+    new = () if kb.functions.get(name) == fn else (fn,)
+    return ast.Call(name, tuple(ast.Var(p) for p in params)), (*target.functions, *new)
+
+
+def _with_core(target: Target, core: ast.Expr, elements, taken, functions=None) -> Target:
+    reads: dict[str, tuple[int, str]] = {}
+    for var in sorted(free_vars(core)):
+        for i, p in enumerate(elements):
+            for slot in p.slots:
+                if slot.attr != "id" and isinstance(slot.value, ast.Var) and slot.value.name == var:
+                    reads.setdefault(var, (i, slot.attr))
+    return dataclasses.replace(
+        target,
+        core=core,
+        elements=elements,
+        reads=tuple((v, i, a) for v, (i, a) in sorted(reads.items())),
+        taken=frozenset(taken),
+        functions=functions if functions is not None else target.functions,
+        ahead=target.ahead + 1,
+    )
