@@ -55,8 +55,7 @@ GAINED = 1e-12  # a rise smaller than this is rounding, not progress
 TINY = 1e-6  # an affordance this small cannot promise a rise that rounding would show
 
 # domains the learner solves whose learned skills break the promise
-PROPERTY_GAPS: dict[str, str] = {
-}
+PROPERTY_GAPS: dict[str, str] = {}
 
 
 @dataclass
