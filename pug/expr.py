@@ -43,22 +43,14 @@ def _clamp(x: float, lo: float, hi: float) -> float:
     return lo if x < lo else (hi if x > hi else x)
 
 
-def _sqrt(a: float) -> float:
-    return math.sqrt(a)
-
-
-def _log(a: float) -> float:
-    return math.log(a)
-
-
 # name -> (min arity, max arity or None, python callable)
 FUNCTIONS: dict[str, tuple[int, int | None, Callable]] = {
     "abs": (1, 1, abs),
     "min": (1, None, min),
     "max": (1, None, max),
-    "sqrt": (1, 1, _sqrt),
+    "sqrt": (1, 1, math.sqrt),
     "exp": (1, 1, math.exp),
-    "log": (1, 1, _log),
+    "log": (1, 1, math.log),
     "expt": (2, 2, math.pow),
     "sin": (1, 1, math.sin),
     "cos": (1, 1, math.cos),
@@ -226,21 +218,143 @@ def float_typed(e: ast.Expr) -> bool:
 # ---------------------------------------------------------------- code generation
 
 
+class _Region:
+    """Where one evaluation's common sub-expressions may be shared: the expressions
+    evaluated one after another in straight-line code (one expression, or a
+    structure's binds and veracity in pug.joins)."""
+
+    __slots__ = ("counts", "avail")
+
+    def __init__(self, counts: dict[int, int]) -> None:
+        self.counts = counts  # structural key -> occurrences (variables by name)
+        self.avail: dict[int, str] = {}  # exact key -> temporary already assigned
+
+
 class _Gen:
-    """AST -> Python expression source, using only our own templates."""
+    """AST -> Python expression source, using only our own templates.
+
+    Common sub-expressions: every pug expression is pure, so a sub-expression met again
+    where its first evaluation has certainly run (earlier in strict argument order, in
+    an earlier cond test, an if's test, and/or's first argument) is read from the
+    temporary its first evaluation assigned (``(_t3 := ...)``). An occurrence inside a
+    branch makes its value available only within that branch, so nothing is ever
+    evaluated that the plain code would not evaluate: a guarded division stays guarded.
+    The learned functions repeat their inner functions' calls many times over."""
 
     def __init__(self, library: FunctionLibrary | None, local_params: tuple[str, ...] = ()) -> None:
         self.library = library
         self.consts: dict[str, object] = {}
+        self._const_names: dict[int, str] = {}  # id(value) -> name, for objects named once
         self.params = {p: f"_p{i}" for i, p in enumerate(local_params)}
         self.temps = 0
+        self._interned: dict[tuple, int] = {}
+        self._region: _Region | None = None
+        self._pkeys: dict[int, int] = {}  # id(node) -> structural key, in the open region
+        self._ekeys: dict[int, int] = {}  # id(node) -> exact key, for the current gen()
 
     def const(self, value: object) -> str:
+        if callable(value):  # a function named once, so its calls compare equal
+            name = self._const_names.get(id(value))
+            if name is not None:
+                return name
         name = f"_k{len(self.consts)}"
         self.consts[name] = value
+        if callable(value):
+            self._const_names[id(value)] = name
         return name
 
+    # ------------------------------------------------------------ common sub-expressions
+    def open_region(self, exprs) -> None:
+        """Share common sub-expressions among `exprs`, generated next in this order."""
+        counts: dict[int, int] = {}
+        self._pkeys = {}
+        for e in exprs:
+            self._count(e, counts)
+        self._region = _Region(counts)
+
+    def close_region(self) -> None:
+        self._region = None
+        self._pkeys = {}
+
+    def _count(self, e: ast.Expr, counts: dict[int, int]) -> int:
+        k = self._key(e, self._pkeys, None)
+        counts[k] = counts.get(k, 0) + 1
+        match e:
+            case ast.Call(args=args):
+                for a in args:
+                    self._count(a, counts)
+            case ast.Cond(clauses=clauses):
+                for c in clauses:
+                    self._count(c.test, counts)
+                    self._count(c.value, counts)
+        return k
+
+    def _key(self, e: ast.Expr, memo: dict[int, int], params: dict | None) -> int:
+        """A small int standing for the expression's structure, spans ignored. With
+        `params`, variables are keyed by the local they read (exact: the same key
+        is the same value in one evaluation); without, by name."""
+        k = memo.get(id(e))
+        if k is not None:
+            return k
+        match e:
+            case ast.Num(value=v):
+                t: tuple = ("n", type(v).__name__, repr(v))
+            case ast.Var(name=n):
+                t = ("v", n) if params is None else ("v", params[n]) if n in params else ("e", n)
+            case ast.Sym(name=n):
+                t = ("s", n)
+            case ast.Str(value=v):
+                t = ("q", v)
+            case ast.Call(op=op, args=args):
+                t = ("c", op, *(self._key(a, memo, params) for a in args))
+            case ast.Cond(clauses=clauses):
+                t = ("k", *((self._key(c.test, memo, params), self._key(c.value, memo, params)) for c in clauses))
+            case _:
+                t = ("?", id(e))
+        k = self._interned.setdefault(t, len(self._interned))
+        memo[id(e)] = k
+        return k
+
     def gen(self, e: ast.Expr) -> str:
+        """Python for `e`, sharing its common sub-expressions (and, in an open region,
+        those of the expressions generated before it there)."""
+        self._ekeys = {}
+        if self._region is not None:
+            return self._gen(e)
+        self.open_region([e])
+        try:
+            return self._gen(e)
+        finally:
+            self.close_region()
+
+    def _gen(self, e: ast.Expr) -> str:
+        region = self._region
+        if region is not None and isinstance(e, (ast.Call, ast.Cond)):
+            if region.counts.get(self._key(e, self._pkeys, None), 0) >= 2:
+                exact = self._key(e, self._ekeys, self.params)
+                name = region.avail.get(exact)
+                if name is not None:
+                    return name
+                code = self._plain(e)
+                self.temps += 1
+                name = f"_t{self.temps}"
+                region.avail[exact] = name  # from here on, its value is known
+                return f"({name} := {code})"
+        return self._plain(e)
+
+    def _branch(self, e: ast.Expr) -> str:
+        """Code for an expression evaluated only sometimes: what it computes is not
+        available after it."""
+        region = self._region
+        if region is None:
+            return self._gen(e)
+        saved = dict(region.avail)
+        try:
+            return self._gen(e)
+        finally:
+            region.avail = saved
+
+    def _plain(self, e: ast.Expr) -> str:
         match e:
             case ast.Num(value=v):
                 return repr(float(v)) if isinstance(v, float) else repr(int(v))
@@ -255,16 +369,45 @@ class _Gen:
             case ast.Str(value=v):
                 return self.const(v)
             case ast.Cond(clauses=clauses):
-                out = f"_nomatch({self.const(e)})"
-                for clause in reversed(clauses):
+                # generated in evaluation order: the first test always runs; a later
+                # test only when those before it failed, a value only when its test held
+                parts: list[tuple[str | None, str]] = []
+                region = self._region
+                after = dict(region.avail) if region is not None else None
+                for k, clause in enumerate(clauses):
                     if isinstance(clause.test, ast.Sym) and clause.test.name in TRUE_SYMBOLS:
-                        out = f"({self.gen(clause.value)})"
-                    else:
-                        out = f"(({self.gen(clause.value)}) if ({self.gen(clause.test)}) else {out})"
+                        parts.append((None, self._branch(clause.value)))
+                        break
+                    test = self._gen(clause.test) if k == 0 else self._later(clause.test)
+                    if k == 0 and region is not None:
+                        after = dict(region.avail)
+                    parts.append((test, self._branch(clause.value)))
+                if region is not None:
+                    region.avail = after  # only the first test is sure to have run
+                out = f"_nomatch({self.const(e)})"
+                for test, value in reversed(parts):
+                    out = f"({value})" if test is None else f"(({value}) if ({test}) else {out})"
                 return out
+            case ast.Call(op="and" | "or" | "if", args=args) if args:
+                # the first argument always runs, the others only sometimes
+                first = self._gen(args[0])
+                region = self._region
+                saved = dict(region.avail) if region is not None else None
+                if e.op == "if":
+                    rest = [self._branch(a) for a in args[1:]]
+                else:  # each later argument runs after the ones before it
+                    rest = [self._gen(a) for a in args[1:]]
+                if region is not None:
+                    region.avail = saved
+                return self.call(e.op, [first, *rest])
             case ast.Call(op=op, args=args):
-                return self.call(op, [self.gen(a) for a in args])
+                return self.call(op, [self._gen(a) for a in args])
         raise TypeError(f"not an expression: {e!r}")
+
+    def _later(self, e: ast.Expr) -> str:
+        """A later cond test: it runs after the earlier tests, and before the rest of the
+        cond, so what it computes stays available through the cond (restored after)."""
+        return self._gen(e)
 
     def call(self, op: str, args: list[str]) -> str:
         if op in ARITHMETIC:
@@ -299,6 +442,8 @@ class _Gen:
             if into:
                 return f"{self.const(fn)}(({args[0]}) * {_D2R!r})"
             return f"({self.const(fn)}({args[0]}) * {_R2D!r})"
+        if op == "atan2d":  # inlined as the other degree functions are
+            return f"({self.const(math.atan2)}({args[0]}, {args[1]}) * {_R2D!r})"
         if op in FUNCTIONS:
             return f"{self.const(FUNCTIONS[op][2])}({', '.join(args)})"
         if self.library is not None and op in self.library.compiled:

@@ -198,6 +198,9 @@ class JoinCompiler:
         ver = "ver"
         for c in form.conditions:
             ver = self.condition(c, ver)
+        # the binds and what follows them run straight through, once per match: they
+        # share common sub-expressions (closed when the structure ends)
+        self.gen.open_region(_straight_line(form))
         self.binds(form.binds)
         return ver
 
@@ -269,12 +272,24 @@ def compile_motive(motive: ast.Motive, library: FunctionLibrary, concept_names: 
     ver = jc.match(motive, (motive.head, "hb.slots"))
     code = jc.expr(motive.function)
     jc.emit(f"return {code if float_typed(motive.function) else f'_num({code})'} * hb.veracity * {ver}")
+    jc.gen.close_region()
     jc.depth = 1
     jc.emit("return None")
     return jc.build("_utility", "P, B, hb", _RUNTIME)
 
 
 # ---------------------------------------------------------------- specialised to a layout
+
+
+def _straight_line(form) -> list[ast.Expr]:
+    """The expressions a structure evaluates after its matching, in order: binds, then
+    a concept's veracity, a motive's function or a process's changes."""
+    exprs = [b.expr for b in form.binds]
+    for e in (getattr(form, "veracity", None), getattr(form, "function", None)):
+        if e is not None:
+            exprs.append(e)
+    exprs += [slot.value for p in getattr(form, "changes", ()) for slot in p.slots if slot.attr != "id"]
+    return exprs
 
 
 class GeneratedCodeError(RuntimeError):
@@ -465,6 +480,7 @@ class LayerCompiler(JoinCompiler):
             if self.first_only:
                 self.emit("hit = False")
             body(self.match(form))
+            self.gen.close_region()
             self.combo = None
         self.depth = 1
 

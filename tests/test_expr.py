@@ -149,3 +149,65 @@ def test_compiled_code_never_contains_user_text():
     fn = compile_expr(e, FunctionLibrary({}))
     assert fn({"k": "__import__"}) is True
     assert fn({"k": "os"}) is False
+
+
+# ---------------------------------------------------------------- common sub-expressions
+
+_LEAVES = st.sampled_from(["?x", "?y", "0.0", "1.0", "2.5", "-3.0"])
+
+
+def _grow(children):
+    one = st.sampled_from(["abs", "sqrt", "log", "asind", "-", "sind"])
+    two = st.sampled_from(["+", "-", "*", "/", "min", "max", "<", ">="])
+    return st.one_of(
+        st.tuples(one, children).map(lambda t: f"({t[0]} {t[1]})"),
+        st.tuples(two, children, children).map(lambda t: f"({t[0]} {t[1]} {t[2]})"),
+        st.tuples(children, children, children).map(lambda t: f"(if (> {t[0]} 0.0) {t[1]} {t[2]})"),
+        st.tuples(children, children, children).map(lambda t: f"(cond ((< {t[0]} 1.0) {t[1]}) (t {t[2]}))"),
+        st.tuples(children, children).map(lambda t: f"(and (> {t[0]} 0.0) (< {t[1]} 2.0))"),
+    )
+
+
+_PIECES = st.recursive(_LEAVES, _grow, max_leaves=6)
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    pool=st.lists(_PIECES, min_size=1, max_size=3),
+    shape=st.lists(st.integers(0, 2), min_size=3, max_size=3),
+    x=st.sampled_from([0.0, 1.0, -1.0, 0.5, 4.0, 1e-300]),
+    y=st.sampled_from([0.0, 2.0, -0.25, 3.0]),
+)
+def test_shared_sub_expressions_are_computed_once_and_never_where_the_walk_would_not(pool, shape, x, y):
+    """Random expressions built from a few repeated pieces, some inside guards
+    (if, cond, and): the compiled code, which reads a repeated piece from a temporary
+    once it has certainly been computed, gives the walk's value, and faults exactly
+    when the walk does (a piece that faults only when a guard lets it run)."""
+    a, b, c = (pool[k % len(pool)] for k in shape)
+    texts = [
+        f"(+ {a} (if (> {b} 0.0) (/ {a} {b}) {c}))",
+        f"(cond ((> {a} 0.0) (* {a} {b})) ((< {b} {c}) (- {b} {a})) (t (max {c} {a})))",
+        f"(min (* {a} {a}) (+ {b} {a}))",
+        f"(* (cond ((< {a} 1.0) {b}) ((> {c} 0.0) {a}) (t 1.0)) {c})",
+    ]
+    lib = FunctionLibrary({})
+    for text in texts:
+        e = expr(text)
+        env = {"x": x, "y": y}
+        try:
+            walked = evaluate(e, env, lib)
+        except RuntimeFault:
+            with pytest.raises(RuntimeFault):
+                compile_expr(e, lib)(env)
+            continue
+        compiled = compile_expr(e, lib)(env)
+        assert compiled == walked or (compiled == pytest.approx(walked, rel=1e-12, abs=1e-300))
+
+
+def test_a_repeated_call_is_evaluated_once():
+    calls = []
+    lib = FunctionLibrary({})
+    lib.compiled["*probe"] = lambda v: calls.append(v) or v * 2.0
+    e = expr("(+ (*probe ?x) (* (*probe ?x) (*probe ?x)) (if (> ?x 0.0) (*probe ?x) 0.0))")
+    assert compile_expr(e, lib)({"x": 1.5}) == 3.0 + 9.0 + 3.0
+    assert calls == [1.5]
