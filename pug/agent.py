@@ -133,7 +133,7 @@ class Agent:
             learner=self._learn if self.learner else None,
             threshold=self.threshold,
         )
-        self.motion = MotionPlanner(self.processor, self.task, self.threshold)
+        self.motion = MotionPlanner(self.processor, self.task, self.threshold, on_side=self._side)
         self.motion.simulator.states_simulated = simulated  # a count over the whole run
         self.version = self.kb.version
         if self.bus.wants(PLAN):
@@ -151,6 +151,10 @@ class Agent:
             return trajectory
 
         simulator.rollout = recorded
+
+    def _side(self, side) -> None:
+        """The motion plan took one side of a control its intentions pulled opposite ways."""
+        self.bus.emit("side", cycle=self.cycle, **side.record())
 
     def _retrieval_failure(self, goal: Goal, where: str) -> None:
         key = (goal, where)

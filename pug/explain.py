@@ -18,7 +18,7 @@ from __future__ import annotations
 from pug.errors import PugError
 from pug.trace import read_records
 
-EVENTS = ("retrieval-failure", "learned", "learning-failure", "collision", "cancel")  # told at their cycle
+EVENTS = ("retrieval-failure", "learned", "learning-failure", "collision", "cancel", "side")  # told at their cycle
 ZERO_SHOWN = 8  # beliefs at veracity 0 and utility 0 are counted, not listed, beyond this
 CREEP = 0.05  # a goal this close below its threshold, still rising, is creeping toward it
 
@@ -92,6 +92,8 @@ def story(r: dict) -> tuple[tuple[str, str], str] | None:
         return ("collision", "bold red"), f" {a} touches {b}"
     if kind == "cancel":
         return ("controls cancel", "bold yellow"), f" {r['text']}"
+    if kind == "side":
+        return ("one side", "yellow"), f" {r['text']}"
     if kind == "stop":
         return ("run stops", "bold red"), f": {r['reason']}"
     return None

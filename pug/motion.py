@@ -10,6 +10,9 @@ failure 'where' motion-planning). A search step adds the intentions serving one
 maintenance subgoal, or drops one intention with the intentions that support it
 (never one serving a goal directly: standing still must not look like a plan); the best
 improving step is taken until none improves. The goals' final veracity breaks ties.
+Where a subgoal's intentions drive a control opposite to ones already in the set, each
+side is also offered alone (`_with_group`); the side the chosen plan takes is told
+(`on_side`, the trace's `side` event).
 
 The chosen set is a commitment: while the task plan's own intentions are predicted
 safe they run as they are; otherwise the last motion plan is kept as long as its
@@ -20,6 +23,9 @@ next search (hopeless instances would otherwise search every cycle to the limit)
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
 
 from pug.beliefs import Belief, BeliefState, instantiate
 from pug.simulate import Simulator, Trajectory
@@ -32,6 +38,32 @@ HOPELESS_AFTER = 8  # failed searches in a row (no harmless, moving plan) before
 MAX_SKIP = 16  # at most this many cycles between searches while they keep failing
 STALL = 1e-4  # goal veracity gained over a horizon below which a plan goes nowhere
 PROGRESS_WEIGHT = 1.0  # weight of the goals' final veracity in a trajectory's value
+
+
+@dataclass(frozen=True, slots=True)
+class Side:
+    """A control that intentions of one candidate would drive opposite ways, and the
+    side the plan took: `kept` drive it, `over` were left out of the plan."""
+
+    control: tuple  # (entity id, attribute)
+    kept: tuple[Intention, ...]
+    over: tuple[Intention, ...]
+
+    def record(self) -> dict:
+        ident, attr = self.control
+        return {
+            "entity": ident,
+            "attribute": attr,
+            "kept": [i.text() for i in self.kept],
+            "over": [i.text() for i in self.over],
+            "text": self.text(),
+        }
+
+    def text(self) -> str:
+        ident, attr = self.control
+        kept = " and ".join(i.text() for i in self.kept)
+        over = " and ".join(i.text() for i in self.over)
+        return f"{ident} ^{attr}: {kept} over {over}"
 
 
 def _never_negative(e: ast.Expr | None) -> bool:
@@ -65,9 +97,17 @@ def supporters(nodes: list[GoalNode]) -> dict[Intention, set[Intention]]:
 
 class MotionPlanner:
     def __init__(
-        self, processor: StateProcessor, task: TaskPlanner, threshold: float, simulator: Simulator | None = None
+        self,
+        processor: StateProcessor,
+        task: TaskPlanner,
+        threshold: float,
+        simulator: Simulator | None = None,
+        on_side: Callable[[Side], None] | None = None,
     ) -> None:
         self.processor = processor
+        self.on_side = on_side  # told each side the plan newly takes (the trace's `side` event)
+        self.sides: list[Side] = []  # the sides the last search's plan took
+        self._told: list[Side] = []
         self.task = task
         self.threshold = threshold
         self.simulator = simulator or Simulator(processor)
@@ -87,6 +127,17 @@ class MotionPlanner:
         return trajectory.utility + PROGRESS_WEIGHT * progress
 
     def plan(self, trees: list[GoalNode], state: BeliefState) -> list[Intention]:
+        chosen = self._plan(trees, state)
+        # a side holds while the plan has the side it kept and not the one over-ruled
+        held = [s for s in self.sides if all(i in chosen for i in s.kept) and not any(i in chosen for i in s.over)]
+        if self.on_side is not None:
+            for side in held:
+                if side not in self._told:
+                    self.on_side(side)
+        self._told = held
+        return chosen
+
+    def _plan(self, trees: list[GoalNode], state: BeliefState) -> list[Intention]:
         goals = [t.goal for t in trees]
         base: list[Intention] = []
         for tree in trees:
@@ -148,19 +199,22 @@ class MotionPlanner:
         options = self._maintenance_options(trajectory.first_negatives(), state)
         tried: set[tuple] = {tuple(base)}
         seen = [(best, base, trajectory)]  # every candidate judged: (value, set, trajectory)
+        sides: dict[tuple, tuple] = {tuple(base): ()}  # candidate -> the sides it took
         for _ in range(MAX_STEPS):
             support = supporters(list(trees) + self.maintenance)
             candidates: list[list[Intention]] = []
             for group in options:
-                for cand in self._with_group(current, group, roots, support):
-                    if tuple(cand) not in tried:
+                for cand, taken in self._with_group(current, group, roots, support):
+                    if tuple(cand) not in sides:
                         candidates.append(cand)
+                        sides[tuple(cand)] = sides[tuple(current)] + taken
             for i in current:
                 if i not in roots:
                     gone = {i} | support.get(i, set())
                     cand = [j for j in current if j not in gone]
-                    if tuple(cand) not in tried:
+                    if tuple(cand) not in sides:
                         candidates.append(cand)
+                        sides[tuple(cand)] = sides[tuple(current)]
             scored = []
             for cand in candidates:
                 tried.add(tuple(cand))
@@ -181,6 +235,11 @@ class MotionPlanner:
         chosen = next((t for _v, c, t in seen if c == current), None)
         self._clean = chosen is not None and not chosen.negatives and not self._stalls(chosen, state, goals)
         self._last_dropped = [i for i in base if i not in current]
+        self.sides = [
+            Side(key, kept, over)
+            for key, kept, over in sides.get(tuple(current), ())
+            if all(i in current for i in kept)
+        ]
         self._maintaining = {}
         for node in self.maintenance:
             for i in node.executing():
@@ -209,31 +268,61 @@ class MotionPlanner:
         ]
         return max(moving, key=lambda vc: vc[0])[1] if moving else chosen
 
-    def _with_group(self, current, group, roots, support) -> list[list[Intention]]:
-        """Ways to take up one maintenance subgoal's intentions: all of them or only the
-        skill serving the subgoal itself, each either added to the current set or
-        replacing the supporting intentions that drive the same control attribute the
-        other way (two turns that cancel would leave the robot stalled)."""
+    def _with_group(self, current, group, roots, support) -> list[tuple[list[Intention], tuple]]:
+        """Ways to take up one maintenance subgoal's intentions — all of them, or only
+        the skill serving the subgoal itself — each with the sides it took: a tuple of
+        ((entity, attribute), kept intentions, intentions left out) per control.
+
+        Control values add, so an intention of the group that drives a control the
+        other way from one already in the set may cancel it (a robot pulled back as
+        hard as it is pushed stands still). Besides the plain sum (a brake that only
+        slows can be the safe choice), each side is offered alone: the group's side,
+        replacing the opposing intentions with those that support them — never one of
+        the task plan's own (standing still must not look like a plan) — and the
+        current side, the group coming without its opposing members and what supports
+        them. Simulation judges them like any other candidates."""
         head = group[0]
-        head_controls = self._signs(head)
-        conflicting: set[Intention] = set()
-        for i in current:
-            if i in roots:
-                continue
-            signs = self._signs(i)
-            if any(attr in head_controls and head_controls[attr] * sign < 0 for attr, sign in signs.items()):
-                conflicting |= {i} | support.get(i, set())
-        out = []
+        out: list[tuple[list[Intention], tuple]] = []
+
+        def offer(cand: list[Intention], sides: tuple) -> None:
+            if cand != current and all(cand != c for c, _s in out):
+                out.append((cand, sides))
+
         for chosen in (group, [head]):
-            for base in (current, [i for i in current if i not in conflicting]):
-                cand = base + [i for i in chosen if i not in base]
-                if cand != current and cand not in out:
-                    out.append(cand)
+            summed = current + [i for i in chosen if i not in current]
+            clashes = self._clashes(chosen, current)
+            if clashes:
+                theirs = {i for _k, _mine, other in clashes for i in other}
+                if not theirs & roots:
+                    gone = set().union(*({i} | support.get(i, set()) for i in theirs))
+                    cand = [i for i in current if i not in gone] + [i for i in chosen if i not in current]
+                    offer(cand, tuple((k, tuple(mine), tuple(other)) for k, mine, other in clashes))
+                mine_all = {i for _k, mine, _o in clashes for i in mine}
+                dropped = set().union(*({i} | support.get(i, set()) for i in mine_all))
+                cand = current + [i for i in chosen if i not in dropped and i not in current]
+                offer(cand, tuple((k, tuple(other), tuple(mine)) for k, mine, other in clashes))
+            offer(summed, ())
         return out
 
-    def _signs(self, intention: Intention) -> dict[str, float]:
+    def _clashes(self, chosen: list[Intention], current: list[Intention]) -> list[tuple]:
+        """Per (entity, attribute): the chosen intentions and the current ones that
+        drive it opposite ways."""
+        out = []
+        signed = {i: self._signs(i) for i in (*chosen, *current)}
+        keys = {k for i in chosen for k in signed[i]}
+        for key in sorted(keys, key=str):
+            for sign in (1.0, -1.0):
+                mine = [i for i in chosen if signed[i].get(key) == sign]
+                other = [i for i in current if signed[i].get(key) == -sign and i not in chosen]
+                if mine and other:
+                    out.append((key, mine, other))
+        return out
+
+    def _signs(self, intention: Intention) -> dict[tuple, float]:
+        """(entity id, attribute) -> the sign the intention drives it with."""
         cskill = self.processor.skills[intention.skill]
-        return {c.attr: c.sign for c in cskill.controls if c.sign}
+        env = intention.bindings()
+        return {(instantiate(c.entity, env), c.attr): c.sign for c in cskill.controls if c.sign}
 
     def _maintenance_options(self, negatives: list[Belief], state: BeliefState) -> list[list[Intention]]:
         """For each predicted negative belief, the intentions serving its maintenance subgoals."""

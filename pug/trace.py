@@ -98,6 +98,7 @@ REQUIRED: dict[str, tuple[str, ...]] = {
     "intention-started": ("cycle", "intention", "reason"),
     "intention-stopped": ("cycle", "intention", "reason"),
     "collision": ("cycle", "entities"),
+    "side": ("cycle", "text"),
 }
 
 

@@ -1,0 +1,133 @@
+"""Motion planning in clutter (issue 13): the rover kb's margin and rear cone, and the
+motion planner taking one side of a control its candidate intentions pull both ways."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from layouts import min_clearance, run_traced
+
+from pug.beliefs import Inference
+from pug.motion import MotionPlanner
+from pug.session import bundled
+from pug.syntax.loader import load
+
+KB = load([bundled("kb/rover.pug")])
+INFERENCE = Inference(KB)
+
+
+def state(distance: float, angle: float, move: float = 0.0, radius: float = 0.3):
+    return INFERENCE.infer(
+        {
+            "robot": [{"id": "R1", "radius": 0.15, "fuel": 10.0, "move-rate": move, "turn-rate": 0.0}],
+            "object": [{"id": "B1", "type": "obstacle", "distance": distance, "angle": angle, "radius": radius}],
+        }
+    )
+
+
+@settings(max_examples=100, deadline=None)
+@given(gap=st.floats(0.0, 0.3), angle=st.floats(-180.0, 180.0), move=st.floats(-0.1, 0.1))
+def test_too_close_is_graded_by_the_gap_alone(gap, angle, move):
+    """Direction-free: the same veracity whatever the angle or the motion, 1 at contact,
+    0 from 0.1 on, linear between."""
+    v = state(0.45 + gap, angle, move).veracity("robot-too-close", ("R1", "B1"))
+    assert v == pytest.approx(max(0.0, (0.1 - gap) / 0.1), abs=1e-9)
+
+
+def test_the_rear_cone_sees_behind_and_backing_into_needs_backward_motion():
+    behind = state(0.5, 175.0, move=-0.05)
+    assert behind.veracity("in-rear-collision-cone", ("R1", "B1")) > 0.9
+    assert behind.veracity("in-collision-cone", ("R1", "B1")) == 0.0  # the forward cone cannot see it
+    assert behind.veracity("robot-backing-into", ("R1", "B1")) == pytest.approx(0.5)
+    assert state(0.5, 175.0, move=0.05).veracity("robot-backing-into", ("R1", "B1")) == 0.0
+    ahead = state(0.5, 5.0, move=-0.05)
+    assert ahead.veracity("in-rear-collision-cone", ("R1", "B1")) == 0.0
+
+
+def test_the_margin_costs_far_less_than_a_collision():
+    """Inside the margin a belief is valued below zero (so plans keep clear), but a
+    pass at 0.05 costs a tenth of what a collision in the cone does."""
+    near = {b.predicate: b.utility for b in state(0.5, 0.0).all()}
+    assert near["robot-too-close"] < 0.0
+    assert near["robot-colliding"] <= 10 * near["robot-too-close"]
+
+
+# ---------------------------------------------------------------- one side of a control
+
+
+def planner_with(signs: dict[str, dict[tuple, float]]) -> MotionPlanner:
+    """A motion planner whose intentions are names with the given control signs."""
+    planner = MotionPlanner.__new__(MotionPlanner)
+    planner._signs = lambda i: signs[i]  # the only thing _with_group asks of the kb
+    return planner
+
+
+MOVE, TURN = ("R1", "move-rate"), ("R1", "turn-rate")
+
+
+def test_a_group_opposing_a_supporting_intention_may_replace_it_with_what_supports_it():
+    planner = planner_with(
+        {
+            "root": {MOVE: 1.0},
+            "turn-for-root": {TURN: -1.0},
+            "move-for-turn": {MOVE: 1.0},  # supports turn-for-root
+            "avoid-turn": {TURN: 1.0},
+            "avoid-move": {MOVE: 1.0},
+        }
+    )
+    current = ["root", "turn-for-root", "move-for-turn"]
+    support = {"turn-for-root": {"move-for-turn"}}
+    out = planner._with_group(current, ["avoid-turn", "avoid-move"], {"root"}, support)
+    sets = {tuple(c): sides for c, sides in out}
+    # the group's side: the opposing turn goes with the move that supported it
+    assert ("root", "avoid-turn", "avoid-move") in sets
+    assert sets[("root", "avoid-turn", "avoid-move")] == ((TURN, ("avoid-turn",), ("turn-for-root",)),)
+    # the current side: the group comes without its opposing turn
+    assert sets[("root", "turn-for-root", "move-for-turn", "avoid-move")] == (
+        (TURN, ("turn-for-root",), ("avoid-turn",)),
+    )
+
+
+def test_the_task_plans_own_intention_is_never_over_ruled():
+    planner = planner_with(
+        {"root": {MOVE: 1.0}, "back-off": {MOVE: -1.0}, "turn-for-back": {TURN: 1.0}, "avoid-turn": {TURN: 1.0}}
+    )
+    group = ["back-off", "turn-for-back", "avoid-turn"]
+    out = planner._with_group(["root"], group, {"root"}, {"back-off": {"turn-for-back"}})
+    assert all("root" in c for c, _s in out)
+    sides = {tuple(c): s for c, s in out}
+    # the root's side: the opposing move goes, and the turn that only served it too
+    assert sides[("root", "avoid-turn")] == ((MOVE, ("root",), ("back-off",)),)
+    assert ("root", "back-off", "turn-for-back", "avoid-turn") in sides  # the plain sum, judged too
+
+
+# ---------------------------------------------------------------- runs
+
+
+REAR = """
+(include "{rover}")
+(scenario back-into
+  :world rover2d
+  :entities ((robot ^id R1 ^x 5.0 ^y 5.0 ^heading 0.0 ^radius 0.15 ^fuel 50.0)
+             (object ^id B1 ^type obstacle ^x 3.4 ^y 5.1 ^radius 0.3)
+             (object ^id T ^type target ^x 1.5 ^y 5.0 ^radius 0.4))
+  :goals ((robot-at ^id (R1 T)))
+  :max-cycles 1500)
+"""
+
+
+def test_a_robot_backing_toward_a_target_behind_an_obstacle_swerves_around_it(tmp_path):
+    """The target lies behind the robot, so the learner takes move-rate - (it helps
+    now); the forward cone cannot see the obstacle on the way back, the rear cone does:
+    the robot learns to keep it out of the rear cone and never touches it."""
+    path = tmp_path / "back-into.pug"
+    path.write_text(REAR.format(rover=bundled("kb/rover.pug")), encoding="utf-8")
+    _session, result, trace = run_traced(path, learn=True, folder=tmp_path)
+    assert result.achieved and result.collisions == 0
+    assert min_clearance(trace) > 0.05
+    records = [json.loads(line) for line in trace.read_text().splitlines()]
+    goals = {r["goal"] for r in records if r["type"] == "learned"}
+    assert "(not (in-rear-collision-cone ^id (R1 B1)))" in goals
