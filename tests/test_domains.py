@@ -49,6 +49,9 @@ NEVER_SET: dict[str, list[tuple[str, str]]] = {
 # its attribute, how far past the mark the goal's region reaches)
 STOPS: dict[str, tuple[str, str, str, str, float]] = {
     "momentum": ("C1", "position", "M1", "position", 0.04),
+    "joint": ("J1", "angle", "S1", "angle", 0.9),
+    "winch": ("L1", "height", "K1", "height", 0.03),
+    "header-tank": ("T1", "volume", "M1", "volume", 0.04),
 }
 
 
