@@ -125,7 +125,7 @@ class Agent:
     # ------------------------------------------------------------ compiled layers
     def _compile(self) -> None:
         simulated = self.motion.simulator.states_simulated if hasattr(self, "motion") else 0
-        self.inference = Inference(self.kb)
+        self.inference = Inference(self.kb, previous=getattr(self, "inference", None))
         self.processor = StateProcessor(self.kb, self.inference)
         self.task = TaskPlanner(
             self.processor,

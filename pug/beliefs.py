@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 
+from pug import scope
 from pug.errors import PugError
 from pug.expr import Compiled, FunctionLibrary, compile_expr
 from pug.joins import GeneratedCodeError, Layer
@@ -306,6 +307,10 @@ class CMotive:
                 break
 
 
+def _same_objects(a: list, b: list) -> bool:
+    return len(a) == len(b) and all(x is y for x, y in zip(a, b, strict=True))
+
+
 def concept_order(kb: KnowledgeBase) -> list[ast.Concept]:
     """Concepts with each after those its :conditions refer to (cycles: checker's job)."""
     order: list[ast.Concept] = []
@@ -337,10 +342,12 @@ class Inference:
     time a layout is seen and kept; `infer_reference` is the generic matcher, the
     reference that the specialised code must agree with (tests/test_specialise.py)."""
 
-    def __init__(self, kb: KnowledgeBase) -> None:
+    def __init__(self, kb: KnowledgeBase, previous: Inference | None = None) -> None:
+        """`previous`: the Inference of this kb before it grew; its code for subsets of
+        concepts that did not change is kept (see `_inherit`)."""
         self.kb = kb
         self.version = kb.version
-        self.library = FunctionLibrary(kb.functions)
+        self.library = FunctionLibrary(kb.functions, previous.library if previous is not None else None)
         names = set(kb.concepts)
         self.concepts = [CConcept(c, self.library, names) for c in concept_order(kb)]
         self.by_name = {c.name: c for c in self.concepts}
@@ -355,6 +362,36 @@ class Inference:
         self._closures: dict[frozenset[str], frozenset[str]] = {}
         self._utilities: dict = {}  # motive -> compiled utility function, shared by layers
         self.layers_built = 0
+        if previous is not None:
+            self._inherit(previous)
+
+    def _inherit(self, previous: Inference) -> None:
+        """Keep the previous Inference's layers for subsets of concepts (mental
+        simulation's) that mean the same here: the same concept forms, the same names
+        being concepts in their conditions, the same motives, processes, functions and
+        dynamic attributes. Learning adds forms, so most of a search's subsets carry
+        over; the full layer, which holds the new concepts, does not."""
+        kb, old = self.kb, previous.kb
+        if (
+            self.dynamic - previous.dynamic
+            or not _same_objects(kb.motives, old.motives)
+            or not _same_objects(list(kb.processes.values()), list(old.processes.values()))
+            or self.library.kept != set(previous.library.compiled)
+        ):
+            return
+        self.dynamic = previous.dynamic  # attributes promoted there are dynamic here too
+        added = set(kb.concepts) - set(old.concepts)
+        for (only, layout), layer in previous._layers.items():
+            if only is None or layout[0] != self.dynamic:
+                continue
+            same = all(
+                kb.concepts.get(n) is old.concepts[n]
+                and not any(scope.condition_pattern(c).type in added for c in old.concepts[n].conditions)
+                for n in only
+            )
+            if same:
+                layer.owner = self
+                self._layers[(only, layout)] = layer
 
     # ------------------------------------------------------------ specialised
     def infer(self, percepts: Percepts, only: frozenset[str] | None = None) -> BeliefState:

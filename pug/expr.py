@@ -144,11 +144,24 @@ class Compiled:
 class FunctionLibrary:
     """The user's `function` forms, each compiled once, callable from expressions."""
 
-    def __init__(self, functions: Mapping[str, ast.Function]) -> None:
+    def __init__(self, functions: Mapping[str, ast.Function], previous: FunctionLibrary | None = None) -> None:
+        """`previous`: the library of the kb before it grew (learning adds functions,
+        never changes one): a function whose form and callees are unchanged keeps its
+        compiled code, so code built over it stays valid (`kept`)."""
         self.forms = dict(functions)
         self.compiled: dict[str, Callable] = {}
+        self.kept: set[str] = set()
         for name in self._order():
             form = self.forms[name]
+            if (
+                previous is not None
+                and previous.forms.get(name) is form
+                and name in previous.compiled
+                and all(c in self.kept for c in calls(form.body) if c in self.forms)
+            ):
+                self.compiled[name] = previous.compiled[name]
+                self.kept.add(name)
+                continue
             self.compiled[name] = _compile_function(form, self)
 
     def _order(self) -> list[str]:

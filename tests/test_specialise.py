@@ -168,3 +168,34 @@ def test_a_conditioned_process_on_the_looped_path_applies_once_per_element_match
         p = percepts([{"move-rate": 0.1, "turn-rate": 0.0, "radius": 0.15}], objects)
         assert processor.predict(inference.infer(p)) == processor.predict_reference(inference.infer_reference(p))
     assert "tag" in inference.dynamic  # the looped path was taken
+
+
+GROWN = "(concept (far ^id (?r ?o)) :elements ((robot ^id ?r) (object ^id ?o ^distance ?d)) :veracity (/ ?d 12.0))"
+SUBSET = frozenset({"near", "clear-way"})  # what a simulation might ask for (closed over its inputs)
+
+
+@settings(max_examples=40, deadline=None)
+@given(s=scene)
+def test_a_grown_kb_keeps_the_code_of_unchanged_subsets_and_it_still_agrees(s):
+    """After learning adds a concept, the code for subsets of unchanged concepts is
+    kept (not built again) and agrees with the reference of the grown kb; a subset
+    whose concept changed is built afresh."""
+    import dataclasses
+
+    p = percepts(*s)
+    before = Inference(KB)
+    before.infer(p, SUBSET)
+    grown = KB.fork()
+    grown.add(parse_text(GROWN).forms[0])
+    after = Inference(grown, previous=before)
+    state = after.infer(p, SUBSET)
+    assert after.layers_built == 0  # kept from before
+    assert beliefs(state) == beliefs(after.infer_reference(p, after.needed_for(set(SUBSET))))
+
+    changed = KB.fork()
+    near = changed.concepts["near"]
+    changed.concepts["near"] = dataclasses.replace(near, veracity=parse_text("(function *x () 0.5)").forms[0].body)
+    rebuilt = Inference(changed, previous=before)
+    state = rebuilt.infer(p, SUBSET)
+    assert rebuilt.layers_built == 1
+    assert beliefs(state) == beliefs(rebuilt.infer_reference(p, rebuilt.needed_for(set(SUBSET))))
