@@ -48,12 +48,18 @@ def rename_condition(c: ast.Condition, names: Mapping[str, str]) -> ast.Conditio
     return rename_pattern(c, names)
 
 
-def inline_binds(e: ast.Expr, binds: tuple[ast.Bind, ...]) -> ast.Expr:
-    """The expression with every bound variable replaced by its (inlined) definition."""
-    defs: dict[str, ast.Expr] = {}
+def bind_defs(binds: tuple[ast.Bind, ...], seed: Mapping[str, ast.Expr] | None = None) -> dict[str, ast.Expr]:
+    """Every bound variable -> its definition with earlier binds inlined, starting from
+    `seed` (names already given, such as a process's unified element variables)."""
+    defs: dict[str, ast.Expr] = dict(seed or {})
     for b in binds:
         defs[b.var] = substitute(b.expr, defs)
-    return substitute(e, defs)
+    return defs
+
+
+def inline_binds(e: ast.Expr, binds: tuple[ast.Bind, ...]) -> ast.Expr:
+    """The expression with every bound variable replaced by its (inlined) definition."""
+    return substitute(e, bind_defs(binds))
 
 
 def is_constant(e: ast.Expr) -> bool:
@@ -70,20 +76,28 @@ def is_constant(e: ast.Expr) -> bool:
 _ARITH = {"+", "-", "*", "/"}
 
 
-def graded_core(e: ast.Expr) -> ast.Expr:
-    """The graded expression a veracity clips (see module docstring)."""
+def graded_core(e: ast.Expr, functions: Mapping[str, ast.Function] | None = None) -> ast.Expr:
+    """The graded expression a veracity clips (see module docstring). A call of a user
+    function on the way down is read through its body (`functions`): a clip written
+    inside a function, ``(function *comfort (?c ?w) (max 0 (- 1 ...)))``, is still a clip."""
+    functions = functions or {}
     match e:
         case ast.Cond(clauses=cs):
             graded = [c.value for c in cs if not is_constant(c.value)]
             if graded:
-                return graded_core(graded[-1])
+                return graded_core(graded[-1], functions)
             return e
         case ast.Call(op="min" | "max", args=args):
             graded = [a for a in args if not is_constant(a)]
             if len(graded) == 1:
-                return graded_core(graded[0])
+                return graded_core(graded[0], functions)
         case ast.Call(op="clamp", args=args):
-            return graded_core(args[0])
+            return graded_core(args[0], functions)
+        case ast.Call(op=op, args=args) if op in functions and len(args) == len(functions[op].params):
+            fn = functions[op]
+            inner = graded_core(fn.body, {k: f for k, f in functions.items() if k != op})  # no recursion
+            if inner != fn.body:
+                return substitute(inner, dict(zip(fn.params, args, strict=True)))
     return e
 
 

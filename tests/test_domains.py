@@ -36,8 +36,12 @@ LEARNER_GAPS: dict[str, str] = {
 
 
 # controls a correct run never sets, because they cannot help the goal: the heater
-# wired to the other room, the puck's own thruster (no process reads it)
+# wired to the other room, the puck's own thruster (no process reads it), a support
+# that would undo what the skill it serves is for
 NEVER_SET: dict[str, list[tuple[str, str]]] = {
+    "fridge": [("S1", "power")],  # too warm: the heater strip would fight the compressor
+    "forge": [("S1", "shovel")],  # cold coal would fight the bellows
+    "cistern": [("V1", "open")],  # above the mark: feeding would fight the drain
     "heater-link": [("H1", "power")],
     "heater-link-reordered": [("H1", "power")],
     "puck": [("P1", "thrust")],
@@ -362,10 +366,7 @@ def test_the_order_of_elements_never_changes_the_result(base, reordered, learned
 FAMILIES = sorted((HERE / "families").glob("*.pug"))
 
 # families whose domain's own scenario is learned, but not every random start
-FAMILY_GAPS: dict[str, str] = {
-    "greenhouse": "case 2: too hot, a supporting skill heats to make venting work better and "
-    "fights it; too cold, only the vent is learned and nothing runs",
-}
+FAMILY_GAPS: dict[str, str] = {}
 
 
 def _family_marks(name: str) -> list:

@@ -14,7 +14,7 @@ from pug.beliefs import Inference
 from pug.cli import main
 from pug.expr import FunctionLibrary, compile_expr
 from pug.learn import Learner
-from pug.learn.analyse import choose, gains, maximise, ranges
+from pug.learn.analyse import choose, gains, maximise, prepare
 from pug.learn.build import build, skill_name
 from pug.learn.retrieve import applicable, retrieve
 from pug.learn.target import LearningFailure, analyse_target
@@ -145,7 +145,7 @@ def test_two_entities_of_one_type_keep_their_own_controls(tmp_path):
     target, retrieval, env = pipeline(kb, Goal("at", ("P", "M")), percepts)
     [control] = retrieval.controls()
     assert env[control.entity_var] == "S"  # the striker's push, not the puck's or the mark's
-    choice = choose(kb, target, retrieval, control, env, set())
+    choice = choose(prepare(kb, target, retrieval, env), control, set())
     assert choice.gains.sign == 1.0 and choice.helps_now
 
 
@@ -157,11 +157,11 @@ def test_a_gated_control_is_learned_with_affordance_zero_now(tmp_path):
     helps once the valve opens (the cranking process stops at opening 1)."""
     kb = kb_of(tmp_path, SPRINKLER)
     target, retrieval, env = pipeline(kb, Goal("lawn-wet", "G1"), SPRINKLER_STATE)
-    box = ranges(kb, target, retrieval, env)
+    box = prepare(kb, target, retrieval, env).box
     [opening] = [p.get("opening").name for p in retrieval.elements if p.type == "valve"]
     assert box[opening] == (0.0, 1.0)  # from 0 now to cranking's fixed point
     [control] = retrieval.controls()
-    choice = choose(kb, target, retrieval, control, env, set())
+    choice = choose(prepare(kb, target, retrieval, env), control, set())
     assert choice.gains.sign == 1.0 and not choice.helps_now
     assert choice.umax == pytest.approx(0.2)  # 2 x 1 x 1 of moisture over 10: the largest step
 
@@ -175,7 +175,7 @@ def test_a_change_of_variables_gives_the_same_gate(tmp_path):
     state = {**SPRINKLER_STATE, "valve": [{"id": "V1", "opening": 1.0, "crank": 0.0}]}
     target, retrieval, env = pipeline(kb, Goal("lawn-wet", "G1"), state)
     [control] = retrieval.controls()
-    choice = choose(kb, target, retrieval, control, env, set())
+    choice = choose(prepare(kb, target, retrieval, env), control, set())
     assert choice.gains.sign == 1.0 and not choice.helps_now and choice.umax == pytest.approx(0.2)
 
 
@@ -197,7 +197,7 @@ def test_umax_does_not_depend_on_where_learning_happens(tmp_path):
         goal = Goal(affords, ("R1", "O1"))
         target, retrieval, env = pipeline(kb, goal, at)
         turn = next(c for c in retrieval.controls() if c.attr == "turn-rate")
-        choice = choose(kb, target, retrieval, turn, env, set())
+        choice = choose(prepare(kb, target, retrieval, env), turn, set())
         assert choice.gains.sign == -1.0  # the object is on the left
         bounds.append(choice.umax)
     assert bounds[0] == pytest.approx(bounds[1], rel=1e-3)
@@ -235,6 +235,95 @@ def test_maximise_finds_an_interior_peak():
     assert maximise(fn, {"x": (-50.0, 50.0)}, {"x": 0.0}) == pytest.approx(0.0, abs=1e-9)
 
 
+DOMAINS = Path(__file__).parent / "domains"
+
+
+def _fridge(temperature: float):
+    return {
+        "compressor": [{"id": "C1", "in": "F1", "power": 0.0}],
+        "strip": [{"id": "S1", "in": "F1", "power": 0.0}],
+        "fridge": [{"id": "F1", "temperature": temperature, "coil": -10.0, "want": 4.0}],
+    }
+
+
+@pytest.mark.parametrize(
+    ("temperature", "root", "refused"), [(9.0, "compressor", "strip"), (1.0, "strip", "compressor")]
+)
+def test_a_support_that_lowers_the_goal_it_serves_is_refused(temperature, root, refused):
+    """Warming a fridge makes its compressor pump heat faster, cooling it makes the
+    heater strip's step fit the set-point better: each raises the other's affordance,
+    and each lowers the set-point goal the other works for. Neither is learned as a
+    support, and the story says why."""
+    kb = load([DOMAINS / "fridge.pug"])
+    learner = Learner(kb)
+    state = state_of(kb, _fridge(temperature))
+    assert learner.learn(Goal("at-set-point", "F1"), state, frozenset(), "task-planning", 0)
+    [skill] = [f for f in kb.learned if isinstance(f, ast.Skill)]
+    assert skill.control[0].type == root
+    entity = "C1" if root == "compressor" else "S1"
+    affords = Goal(skill.conditions[0].type, ("F1", entity))
+    assert not learner.learn(affords, state, frozenset({(entity, "power")}), "task-planning", 0)
+    [why] = learner.failures
+    assert f"{refused} ^power: + would raise it, but it lowers (at-set-point ^id F1)" in why
+
+
+def test_a_support_that_does_not_touch_the_goal_is_kept():
+    """The turn that makes moving work serves robot-at, which turning does not change:
+    it is learned as before (paper §5.3)."""
+    kb = load([bundled("kb/rover.pug")])
+    learner = Learner(kb)
+    percepts = {
+        "robot": [{"id": "R1", "radius": 0.15, "fuel": 50.0, "move-rate": 0.0, "turn-rate": 0.0}],
+        "object": [{"id": "O1", "type": "target", "radius": 0.4, "distance": 3.0, "angle": 90.0}],
+    }
+    state = state_of(kb, percepts)
+    assert learner.learn(Goal("robot-at", ("R1", "O1")), state, frozenset(), "task-planning", 0)
+    affords = Goal("affords-move-plus-to-robot-at", ("R1", "O1"))
+    assert learner.learn(affords, state, frozenset({("R1", "move-rate")}), "task-planning", 0)
+    assert kb.learned[-1].name == "turn-plus-for-move-plus" and not learner.failures
+
+
+BOLT = (DOMAINS / "bolt.pug").read_text(encoding="utf-8")
+
+
+@pytest.mark.parametrize("scale", [1.0, 1000.0])
+def test_the_reach_of_a_freely_driven_attribute_follows_its_units(tmp_path, scale):
+    """case 3: the bolt's ^drawn written in thousandths (the clamp at 1000, the draw
+    200 a cycle) gives the push the same bound: how far a control can push what it
+    drives freely comes from its rate, not from a number in the attribute's units."""
+    text = BOLT.replace("(* 8.0 ?f (clamp ?b 0.0 1.0))", f"(* {8.0 / scale} ?f (clamp ?b 0.0 {scale}))")
+    kb = kb_of(tmp_path, text.replace("(* 0.2 ?w)", f"(* {0.2 * scale} ?w)"))
+    percepts = {"person": [{"id": "A1", "push": 0.0, "draw": 0.0}], "door": [{"id": "D1", "angle": 0.0, "drawn": 0.0}]}
+    target, retrieval, env = pipeline(kb, Goal("door-open", "D1"), percepts)
+    [push] = [c for c in retrieval.controls() if c.attr == "push"]
+    choice = choose(prepare(kb, target, retrieval, env), push, set())
+    assert choice.gains.sign == 1.0 and not choice.helps_now
+    assert choice.umax == pytest.approx(0.1)  # 8 degrees of 80 with the bolt drawn
+
+
+def test_the_core_reads_through_a_users_function(tmp_path):
+    """A clip written inside a function is still a clip: the greenhouse's comfort is
+    (max 0 (- 1 (/ (abs (- ?c ?want)) 6))) in *comfort, and its core keeps grading
+    far from the ideal, so heating counts as progress from 10 degrees off."""
+    kb = load([DOMAINS / "greenhouse.pug"])
+    target = analyse_target(kb, Goal("comfortable-plants", "G1"))
+    library = FunctionLibrary({**kb.functions, **{f.name: f for f in target.functions}})
+    core = compile_expr(target.core, library)
+    assert core({"c": 15.0, "i": 25.0}) == pytest.approx(1.0 - 10.0 / 6.0)
+
+
+def test_the_range_is_computed_once_per_learner_call(monkeypatch):
+    """Two controls, one reachable range (and one function library) for both."""
+    import pug.learn.analyse as analyse
+
+    calls = []
+    real = analyse.ranges
+    monkeypatch.setattr(analyse, "ranges", lambda *a: calls.append(1) or real(*a))
+    kb = load([DOMAINS / "fridge.pug"])
+    Learner(kb).learn(Goal("at-set-point", "F1"), state_of(kb, _fridge(9.0)), frozenset(), "task-planning", 0)
+    assert len(calls) == 1
+
+
 # ---------------------------------------------------------------- 4-5. skill and affordance
 
 
@@ -256,7 +345,7 @@ def test_fresh_names_never_capture_the_users_variables(tmp_path):
     percepts = {"tap": [{"id": "P", "flow": 0.0}], "tub": [{"id": "T", "level": 2.0, "next": 0.0, "gain": 0.0}]}
     target, retrieval, env = pipeline(kb, Goal("full", "T"), percepts)
     [control] = retrieval.controls()
-    choice = choose(kb, target, retrieval, control, env, set())
+    choice = choose(prepare(kb, target, retrieval, env), control, set())
     skill, concept = build(target, retrieval, choice, skill_name(choice, target, set()), "affords-x")
     names = [b.var for b in concept.binds]
     assert names == ["now2", "next2", "full", "gain2", "best"]
@@ -267,7 +356,7 @@ def test_the_skill_keeps_the_link_to_its_room(tmp_path):
     kb = kb_of(tmp_path, HEATERS.format(heater=HEATER, room=ROOM))
     target, retrieval, env = pipeline(kb, Goal("room-warm", "K1"), HEATER_STATE)
     [control] = retrieval.controls()
-    choice = choose(kb, target, retrieval, control, env, set())
+    choice = choose(prepare(kb, target, retrieval, env), control, set())
     skill, concept = build(target, retrieval, choice, "power-plus-to-room-warm", "affords-power-plus-to-room-warm")
     for form in (skill, concept):
         [heater] = [p for p in form.elements if p.type == "heater"]

@@ -25,14 +25,14 @@ import dataclasses
 
 from pug import scope
 from pug.beliefs import BeliefState
-from pug.learn.analyse import Choice, choose
+from pug.learn.analyse import EPS, Analysis, Choice, choose, gain_now, prepare
 from pug.learn.build import build, kept_elements, skill_name, unique
-from pug.learn.chain import settle
+from pug.learn.chain import Chain, settle
 from pug.learn.output import HEADER, learned_source, write_learned
 from pug.learn.retrieve import Control, Retrieval, applicable, retrieve
 from pug.learn.target import LearningFailure, Target, analyse_target, lookahead
 from pug.memory import KnowledgeBase
-from pug.state import Goal
+from pug.state import Goal, goal_of
 from pug.syntax import ast
 from pug.syntax.printer import print_form
 
@@ -112,6 +112,58 @@ class Learner:
     # ------------------------------------------------------------ the pipeline
     def acquire(self, goal: Goal, state: BeliefState, exclude: frozenset) -> list[tuple]:
         """(skill, affordance concept, new functions) for each control worth a skill."""
+        target, retrieval, chain = self._analysed(goal)
+        controls = retrieval.controls()
+        if not controls:
+            raise LearningFailure(f"{goal.text()}: the processes that change it have no control attribute")
+        here = _here(self.kb, target, retrieval, goal, state)
+        if here is None or not here[0].instances:
+            raise LearningFailure(f"{goal.text()}: its entities are not all perceived, so there is no state to analyse")
+        retrieval, env = here
+        controls = retrieval.controls()
+        allowed = [c for c in controls if not _excluded(c, env, exclude)]
+        if not allowed:
+            taken = ", ".join(sorted({c.attr for c in controls}))
+            raise LearningFailure(
+                f"{goal.text()}: the processes that change it are driven by {taken}, already set by the skill this goal serves"
+            )
+        analysis = prepare(self.kb, target, retrieval, env)
+        above = self._above(goal, state)
+        choices, reasons, known = [], [], False
+        for control in allowed:
+            shape = kept_elements(target, retrieval, control)  # the skill's elements, as build keeps them
+            role = _role(control.entity_var, target.head_ids, control.entity_type, shape)
+            base = (target.name, target.negated, role, control.attr)
+            signs = {s for s in (1.0, -1.0) if (*base, s) in self.keys}
+            barred = _fights(above, (env.get(control.entity_var), control.attr))
+            choice = choose(analysis, control, signs, barred)
+            if isinstance(choice, str):
+                if choice == "already learned":
+                    known = True
+                else:
+                    reasons.append(f"{control.entity_type} ^{control.attr}: {choice}")
+                continue
+            choices.append((base, chain.graded(analysis, choice) if chain is not None else choice))
+        if not choices and not known:
+            raise LearningFailure(f"{goal.text()}: no control can raise '{target.name}' ({'; '.join(reasons)})")
+        # what the state calls for: the controls that help now; only when none does
+        # (a closed gate, a turn still needed first) the ones that can help somewhere
+        if any(c.helps_now for _b, c in choices):
+            choices = [(b, c) for b, c in choices if c.helps_now]
+        learned = []
+        names = set(self.kb.skills) | set(self.kb.concepts)
+        functions = target.functions
+        for base, choice in choices:
+            skill, concept = self._forms(target, retrieval, choice, names)
+            self.keys[(*base, choice.gains.sign)] = skill.name
+            learned.append((skill, concept, functions))
+            functions = ()
+        return learned
+
+    def _analysed(self, goal: Goal) -> tuple[Target, Retrieval, Chain | None]:
+        """Stages 1 and 2 for a goal: its target and the processes that change what it
+        reads, judged at a chain's rest point, or looking further ahead through a chain
+        when no control changes what it reads."""
         target = analyse_target(self.kb, goal)
         retrieval = retrieve(self.kb, target, goal.text())
         # a chain whose level a rate moves: judge the target where the level comes to rest
@@ -129,49 +181,27 @@ class Learner:
             if deeper.reads == target.reads:
                 break
             target, retrieval = deeper, retrieve(self.kb, deeper, goal.text())
-        controls = retrieval.controls()
-        if not controls:
-            raise LearningFailure(f"{goal.text()}: the processes that change it have no control attribute")
-        here = _here(self.kb, target, retrieval, goal, state)
-        if here is None or not here[0].instances:
-            raise LearningFailure(f"{goal.text()}: its entities are not all perceived, so there is no state to analyse")
-        retrieval, env = here
-        controls = retrieval.controls()
-        allowed = [c for c in controls if not _excluded(c, env, exclude)]
-        if not allowed:
-            taken = ", ".join(sorted({c.attr for c in controls}))
-            raise LearningFailure(
-                f"{goal.text()}: the processes that change it are driven by {taken}, already set by the skill this goal serves"
-            )
-        choices, reasons, known = [], [], False
-        for control in allowed:
-            shape = kept_elements(target, retrieval, control)  # the skill's elements, as build keeps them
-            role = _role(control.entity_var, target.head_ids, control.entity_type, shape)
-            base = (target.name, target.negated, role, control.attr)
-            signs = {s for s in (1.0, -1.0) if (*base, s) in self.keys}
-            choice = choose(self.kb, target, retrieval, control, env, signs)
-            if isinstance(choice, str):
-                if choice == "already learned":
-                    known = True
-                else:
-                    reasons.append(f"^{control.attr}: {choice}")
-                continue
-            choices.append((base, chain.graded(self.kb, choice, env) if chain is not None else choice))
-        if not choices and not known:
-            raise LearningFailure(f"{goal.text()}: no control can raise '{target.name}' ({'; '.join(reasons)})")
-        # what the state calls for: the controls that help now; only when none does
-        # (a closed gate, a turn still needed first) the ones that can help somewhere
-        if any(c.helps_now for _b, c in choices):
-            choices = [(b, c) for b, c in choices if c.helps_now]
-        learned = []
-        names = set(self.kb.skills) | set(self.kb.concepts)
-        functions = target.functions
-        for base, choice in choices:
-            skill, concept = self._forms(target, retrieval, choice, names)
-            self.keys[(*base, choice.gains.sign)] = skill.name
-            learned.append((skill, concept, functions))
-            functions = ()
-        return learned
+        return target, retrieval, chain
+
+    def _above(self, goal: Goal, state: BeliefState) -> list[tuple[Goal, Analysis]]:
+        """The goals the skills above `goal` serve, each analysed in the current state:
+        when `goal` is the affordance (a :conditions concept) of a skill, that skill's
+        target, then what that target serves in turn (a chain of supporting skills
+        ends at the root goal)."""
+        out: list[tuple[Goal, Analysis]] = []
+        seen = {goal}
+        for served in _served(self.kb, goal):
+            if served in seen:
+                break
+            seen.add(served)
+            try:
+                target, retrieval, _chain = self._analysed(served)
+            except LearningFailure:
+                continue  # nothing changes what it reads: no step can lower it
+            here = _here(self.kb, target, retrieval, served, state)
+            if here is not None and here[0].instances:
+                out.append((served, prepare(self.kb, target, *here)))
+        return out
 
     def _forms(self, target: Target, retrieval: Retrieval, choice: Choice, names: set[str]):
         name = skill_name(choice, target, names)
@@ -190,6 +220,68 @@ def _here(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal: Goal, s
         return None
     env0 = dict(zip(target.head_ids, ident, strict=True))
     return applicable(retrieval, target, env0, state, set(kb.concepts))
+
+
+def _served(kb: KnowledgeBase, goal: Goal):
+    """The chain of goals above `goal`: the target of the skill whose :conditions hold
+    `goal`'s concept, instantiated with `goal`'s ids, then the goal above that one."""
+    while True:
+        above = None
+        for skill in kb.skills.values():
+            for cond in skill.conditions:
+                if isinstance(cond, ast.Pattern) and cond.type == goal.predicate and skill.target is not None:
+                    env = _bind(cond.get("id"), goal.id, {})
+                    if env is not None:
+                        above = goal_of(skill.target, env)
+                        break
+            if above is not None:
+                break
+        if above is None:
+            return
+        yield above
+        goal = above
+
+
+def _bind(pattern: ast.Value | None, value: object, env: dict) -> dict | None:
+    """Bindings that make an ^id pattern (a variable, a constant or a tuple) `value`."""
+    match pattern:
+        case ast.Var(name=n):
+            if n in env and env[n] != value:
+                return None
+            return {**env, n: value}
+        case ast.Tuple(items=items):
+            if not isinstance(value, tuple) or len(value) != len(items):
+                return None
+            for item, v in zip(items, value, strict=True):
+                env = _bind(item, v, env)
+                if env is None:
+                    return None
+            return env
+        case ast.Sym(name=n) | ast.Str(value=n):
+            return env if n == value else None
+    return None
+
+
+def _fights(above: list[tuple[Goal, Analysis]], key: tuple) -> dict[float, str]:
+    """sign -> why a supporting step of the control `key` (entity id, attribute) may not
+    be learned: it lowers, in the current state, the core of a goal it would serve
+    (§3.3: a supporting skill runs beside the skill it serves, so it must not undo
+    what that skill is for; docs/learning.md §2)."""
+    barred: dict[float, str] = {}
+    for served, analysis in above:
+        env = analysis.env
+        for control in analysis.retrieval.controls():
+            if (env.get(control.entity_var), control.attr) != key:
+                continue
+            for sign in (1.0, -1.0):
+                gain = gain_now(analysis, control, sign)
+                if sign not in barred and gain is not None and gain < -EPS:
+                    barred[sign] = (
+                        f"{'+' if sign > 0 else '-'} would raise it, but it lowers {served.text()}, which "
+                        f"the skill it would support is for, by {-gain:.3g} a step (a supporting skill "
+                        "must not fight what it supports)"
+                    )
+    return barred
 
 
 def _excluded(control: Control, env: dict, exclude: frozenset) -> bool:

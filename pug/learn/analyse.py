@@ -35,7 +35,6 @@ from pug.syntax import ast
 
 EPS = 1e-9
 SAME_BEST = 0.01  # best gains this close (relatively) count as equal: the current state decides
-WIDE = 360.0  # how far a freely driven attribute can be pushed either way (units of the attribute)
 GRID = 32  # cells per coordinate in one sweep of the maximiser
 
 
@@ -92,33 +91,53 @@ def gains(target: Target, retrieval: Retrieval, control: Control, sign: float) -
     )
 
 
+@dataclass(frozen=True, slots=True)
+class Analysis:
+    """What the analysis of every control shares on one learner call: the target, its
+    retrieval in the current state (`env`), the function library and the reachable
+    range, each computed once."""
+
+    kb: KnowledgeBase
+    target: Target
+    retrieval: Retrieval
+    env: dict
+    library: FunctionLibrary
+    box: dict[str, tuple[float, float]]
+
+
+def prepare(kb: KnowledgeBase, target: Target, retrieval: Retrieval, env: dict) -> Analysis:
+    library = FunctionLibrary({**kb.functions, **{f.name: f for f in target.functions}})
+    return Analysis(kb, target, retrieval, env, library, ranges(kb, target, retrieval, env, library))
+
+
 def choose(
-    kb: KnowledgeBase,
-    target: Target,
-    retrieval: Retrieval,
-    control: Control,
-    env: dict,
-    known: set[float],
+    analysis: Analysis, control: Control, known: set[float], barred: dict[float, str] | None = None
 ) -> Choice | str:
-    """The sign to learn for `control` (skipping signs in `known`), or why none.
+    """The sign to learn for `control` (skipping signs in `known` and in `barred`, sign
+    -> why it may not be learned), or why none.
 
     The sign whose marginal gain is larger somewhere in the reachable range; when both
     are about equal (a turn, by symmetry; heating vs cooling) the one that helps more
     in the current state, then +. A sign already learned never blocks the other: that
-    one is learned as soon as the state calls for it (it helps now)."""
-    library = FunctionLibrary({**kb.functions, **{f.name: f for f in target.functions}})
-    box = ranges(kb, target, retrieval, env)
+    one is learned as soon as the state calls for it (it helps now). A barred sign (a
+    supporting step that would lower the goal it serves, see `Learner`) is never
+    learned; the other sign still may be."""
+    barred = barred or {}
+    library, box, env = analysis.library, analysis.box, analysis.env
     by_sign: dict[float, tuple[Gains, float, float, float]] = {}
     for sign in (1.0, -1.0):
-        g = gains(target, retrieval, control, sign)
+        g = gains(analysis.target, analysis.retrieval, control, sign)
         if g is None:
             return "it drives no process that changes what the target reads"
         marginal = compile_expr(g.marginal, library)
         executed = _diff(g.exec_next, g.now, library)
-        best = maximise(marginal, box, env)
         now_m = _safe(marginal, env)
         now_e = _safe(executed, env)
-        by_sign[sign] = (g, best, now_m if now_m is not None else 0.0, now_e if now_e is not None else 0.0)
+        now_e = now_e if now_e is not None else 0.0
+        # the current state is in the range, and there the step actually taken counts
+        # too (near a set-point a full step overshoots where the executed one helps)
+        best = max(maximise(marginal, box, env), now_e)
+        by_sign[sign] = (g, best, now_m if now_m is not None else 0.0, now_e)
     (_, best_p, now_p, _), (_, best_m, now_m, _) = by_sign[1.0], by_sign[-1.0]
     if max(best_p, best_m) <= EPS:
         return "neither sign raises it anywhere in the reachable range"
@@ -127,10 +146,12 @@ def choose(
     else:
         order = [1.0, -1.0] if now_p >= now_m else [-1.0, 1.0]
     first, second = order
-    if first not in known:
+    if first not in known and first not in barred:
         sign = first
-    elif second not in known and by_sign[second][1] > EPS and by_sign[second][3] > EPS:
+    elif second not in known and second not in barred and by_sign[second][1] > EPS and by_sign[second][3] > EPS:
         sign = second
+    elif first in barred:
+        return barred[first]
     else:
         return "already learned"
     g = by_sign[sign][0]
@@ -141,68 +162,127 @@ def choose(
     return Choice(g, _round6(umax), by_sign[sign][3] > EPS)
 
 
+def gain_now(analysis: Analysis, control: Control, sign: float) -> float | None:
+    """What one full step of `control` with `sign`, every other control at rest, adds
+    to the target's core in the current state (None when it drives nothing the target
+    reads): how a supporting step would move a goal above the one it serves."""
+    g = gains(analysis.target, analysis.retrieval, control, sign)
+    return None if g is None else _safe(compile_expr(g.marginal, analysis.library), analysis.env)
+
+
 def _diff(a: ast.Expr, b: ast.Expr, library: FunctionLibrary):
     return compile_expr(ast.Call("-", (a, b)), library)
 
 
 # ---------------------------------------------------------------- the reachable range
 
+HORIZON = 36  # cycles of full effect that bound how far a control pushes what it drives freely
 
-def ranges(kb: KnowledgeBase, target: Target, retrieval: Retrieval, env: dict) -> dict[str, tuple[float, float]]:
-    """variable -> [lo, hi] it can reach (docs/learning.md, "The bound ?umax"):
+
+def ranges(
+    kb: KnowledgeBase, target: Target, retrieval: Retrieval, env: dict, library: FunctionLibrary
+) -> dict[str, tuple[float, float]]:
+    """variable -> [lo, hi] it can reach (docs/learning.md, "The reachable range"):
 
     * an attribute no process changes stays where it is;
     * one some process changes spans its current value, 0, every constant the
-      target's veracity compares it with, and where its own increment vanishes with
-      the control at either extreme (a valve cranked open stops at 1: ``(* 0.2 ?k (- 1
-      ?o))``), when that increment reads nothing else;
+      target's veracity compares it with and every unchanging attribute it compares
+      it with or subtracts from it (a set-point ``(- ?c ?want)``), and where its own
+      increment vanishes with the control at either extreme (a valve cranked open
+      stops at 1: ``(* 0.2 ?k (- 1 ?o))``), when that increment reads nothing else;
     * one a control drives at a rate that does not depend on it (a turn changing an
-      angle, a force moving a cart) can be pushed anywhere: the span is widened by
-      WIDE either way."""
-    changeable, free, roots = _changeable(kb)
-    landmarks = _landmarks(target.concept)
+      angle, a force moving a cart) can be pushed further: the span is widened either
+      way by what its controls can add in HORIZON cycles at full effect, the largest
+      one-step increment over the rest of the range times HORIZON (5 degrees a cycle
+      for the rover's turn: 180 degrees)."""
+    changeable, free, roots = _changeable(kb, library)
+    landmarks = _landmarks(target.concept, library)
+    slots: dict[str, tuple[str, str]] = {}  # variable -> the (type, attribute) it reads
     box: dict[str, tuple[float, float]] = {}
     for p in retrieval.elements:
         for slot in p.slots:
             if slot.attr == "id" or not isinstance(slot.value, ast.Var):
                 continue
-            var = slot.value.name
-            value = env.get(var)
+            value = env.get(slot.value.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 continue
-            value = float(value)
-            if (p.type, slot.attr) not in changeable:
-                box[var] = (value, value)
-                continue
-            points = [value, 0.0, *landmarks.get(var, ()), *roots.get((p.type, slot.attr), ())]
-            lo, hi = min(points), max(points)
-            if (p.type, slot.attr) in free:
-                lo, hi = lo - WIDE, hi + WIDE
-            box[var] = (lo, hi)
+            slots[slot.value.name] = (p.type, slot.attr)
+            box[slot.value.name] = (float(value), float(value))
+    fixed = {v: b[0] for v, b in box.items() if slots[v] not in changeable}
+    stops = _stops(retrieval, fixed, library)
+    for var, key in slots.items():
+        if key not in changeable:
+            continue
+        marks = [m if isinstance(m, float) else fixed.get(m) for m in landmarks.get(var, ())]
+        points = [box[var][0], 0.0, *(m for m in marks if m is not None), *roots.get(key, ()), *stops.get(var, ())]
+        box[var] = (min(points), max(points))
+    narrow = dict(box)
+    spans: dict[tuple[str, str], tuple[float, float]] = {}  # (type, attribute) -> its narrow span
+    for var, key in slots.items():
+        lo, hi = narrow[var]
+        spans[key] = (min(lo, spans.get(key, (lo, hi))[0]), max(hi, spans.get(key, (lo, hi))[1]))
+    for var, key in slots.items():
+        reach = max((_reach(step, reads, spans, library) for step, reads in free.get(key, ())), default=0.0)
+        if reach > 0.0:
+            lo, hi = narrow[var]
+            box[var] = (lo - HORIZON * reach, hi + HORIZON * reach)
     return box
 
 
-def _changeable(kb: KnowledgeBase):
-    """(type, attribute) pairs some process changes, those a control drives freely, and
-    the values where an increment that reads only its own attribute vanishes."""
+def _stops(retrieval: Retrieval, fixed: dict[str, float], library: FunctionLibrary) -> dict[str, list[float]]:
+    """Where a retrieved increment vanishes with its control at either extreme, once the
+    attributes nothing changes are put in: water fed from a header tank at
+    ``(* 0.1 ?u (- ?a ?l))`` stops rising at the header's level ?a."""
+    out: dict[str, list[float]] = {}
+    known = {v: ast.Num(x) for v, x in fixed.items()}
+    for inst in retrieval.instances:
+        for var, delta in inst.increments:
+            for cvar, control in inst.controls:
+                for u in (control.max, -control.max):
+                    at = {**known, **{v: ast.Num(u if v == cvar else 0.0) for v, _c in inst.controls}}
+                    root = _linear_root(algebra.substitute(delta, at), var, library)
+                    if root is not None:
+                        out.setdefault(var, []).append(root)
+    return out
+
+
+def _reach(step: ast.Expr, reads: dict[str, tuple[str, str]], spans, library: FunctionLibrary) -> float:
+    """The largest size of one free step (a process's increment with its control at an
+    extreme), over the spans of the attributes it reads; 0 when one is not in the
+    range (the analysis does not see it, so it cannot say)."""
+    box = {}
+    for var in free_vars(step):
+        if reads.get(var) not in spans:
+            return 0.0
+        box[var] = spans[reads[var]]
+    reach = maximise(compile_expr(ast.Call("abs", (step,)), library), box, {v: b[0] for v, b in box.items()})
+    return reach if math.isfinite(reach) else 0.0
+
+
+def _changeable(kb: KnowledgeBase, library: FunctionLibrary):
+    """(type, attribute) pairs some process changes; for those a control drives freely
+    (at a rate that does not read the attribute), the steps it takes with the control at
+    either extreme and every other control at rest, with the (type, attribute) each of
+    their variables reads; and the values where an increment that reads only its own
+    attribute vanishes."""
     changeable: set[tuple[str, str]] = set()
-    free: set[tuple[str, str]] = set()
+    free: dict[tuple[str, str], list[tuple[ast.Expr, dict[str, tuple[str, str]]]]] = {}
     roots: dict[tuple[str, str], list[float]] = {}
-    library = FunctionLibrary(kb.functions)
     for process in kb.processes.values():
         own: dict[tuple[str, str], str] = {}
-        ctl_vars = []
+        reads: dict[str, tuple[str, str]] = {}
+        ctl_max: dict[str, float] = {}
         for p in process.elements:
             ident = p.get("id")
             for slot in p.slots:
                 if isinstance(slot.value, ast.Var) and isinstance(ident, ast.Var):
                     own[(ident.name, slot.attr)] = slot.value.name
-                    if kb.control_max(p.type, slot.attr) is not None:
-                        ctl_vars.append(slot.value.name)
+                    reads.setdefault(slot.value.name, (p.type, slot.attr))
+                    bound = kb.control_max(p.type, slot.attr)
+                    if bound is not None:
+                        ctl_max[slot.value.name] = bound
         types = {p.get("id").name: p.type for p in process.elements if isinstance(p.get("id"), ast.Var)}
-        defs: dict[str, ast.Expr] = {}
-        for b in process.binds:
-            defs[b.var] = algebra.substitute(b.expr, defs)
+        defs = algebra.bind_defs(process.binds)
         for change in process.changes:
             ident = change.get("id")
             if not isinstance(ident, ast.Var):
@@ -211,31 +291,24 @@ def _changeable(kb: KnowledgeBase):
             for slot in change.slots:
                 if slot.attr == "id":
                     continue
-                changeable.add((etype, slot.attr))
+                key = (etype, slot.attr)
+                changeable.add(key)
                 expr = algebra.substitute(slot.value, defs)
                 self_var = own.get((ident.name, slot.attr))
-                for c in ctl_vars:
+                for c, bound in ctl_max.items():
                     rate = algebra.fold(
                         ast.Call(
                             "-",
                             (algebra.substitute(expr, {c: ast.Num(1.0)}), algebra.substitute(expr, {c: ast.Num(0.0)})),
                         )
                     )
-                    if c in free_vars(expr) and self_var not in free_vars(rate) and rate != ast.Num(0.0):
-                        free.add((etype, slot.attr))
-                    bound = next(
-                        (
-                            kb.control_max(q.type, s.attr)
-                            for q in process.elements
-                            for s in q.slots
-                            if s.value == ast.Var(c)
-                        ),
-                        None,
-                    )
-                    for u in (bound, -bound) if bound else ():
+                    for u in (bound, -bound):
+                        at = algebra.substitute(expr, {k: ast.Num(u if k == c else 0.0) for k in ctl_max})
+                        if c in free_vars(expr) and self_var not in free_vars(rate) and rate != ast.Num(0.0):
+                            free.setdefault(key, []).append((algebra.fold(at), reads))
                         root = _linear_root(algebra.substitute(expr, {c: ast.Num(u)}), self_var, library)
                         if root is not None:
-                            roots.setdefault((etype, slot.attr), []).append(root)
+                            roots.setdefault(key, []).append(root)
     return changeable, free, roots
 
 
@@ -250,30 +323,38 @@ def _linear_root(expr: ast.Expr, var: str | None, library: FunctionLibrary) -> f
     return -e0 / (e1 - e0)
 
 
-def _landmarks(concept: ast.Concept) -> dict[str, list[float]]:
-    """Constants the concept's veracity compares a variable with, through its binds."""
-    out: dict[str, list[float]] = {}
+def _landmarks(concept: ast.Concept, library: FunctionLibrary) -> dict[str, list[float | str]]:
+    """What the concept's veracity (through its binds and the user functions it calls)
+    compares a variable with: constants, and other variables (a set-point), by name."""
+    out: dict[str, list[float | str]] = {}
     expr = algebra.inline_binds(concept.veracity, concept.binds) if concept.veracity is not None else None
 
-    def walk(e) -> None:
+    def walk(e, depth: int = 0) -> None:
         match e:
             case ast.Call(op=op, args=(ast.Var(name=n), ast.Num(value=v))) if op in _COMPARE:
                 out.setdefault(n, []).append(float(v))
             case ast.Call(op=op, args=(ast.Num(value=v), ast.Var(name=n))) if op in _COMPARE:
                 out.setdefault(n, []).append(float(v))
+            case ast.Call(op=op, args=(ast.Var(name=a), ast.Var(name=b))) if op in _COMPARE or op == "-":
+                out.setdefault(a, []).append(b)
+                out.setdefault(b, []).append(a)
+            case ast.Call(op=op, args=args) if op in library.forms and depth < _DEPTH:
+                fn = library.forms[op]
+                walk(algebra.substitute(fn.body, dict(zip(fn.params, args, strict=False))), depth + 1)
             case ast.Call(args=args):
                 for a in args:
-                    walk(a)
+                    walk(a, depth)
             case ast.Cond(clauses=cs):
                 for c in cs:
-                    walk(c.test)
-                    walk(c.value)
+                    walk(c.test, depth)
+                    walk(c.value, depth)
 
     walk(expr)
     return out
 
 
 _COMPARE = {"<", "<=", ">", ">=", "="}
+_DEPTH = 8  # user functions calling user functions: how deep landmarks are sought
 
 
 # ---------------------------------------------------------------- maximisation

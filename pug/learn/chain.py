@@ -28,8 +28,8 @@ import dataclasses
 from dataclasses import dataclass
 
 from pug import algebra
-from pug.expr import FunctionLibrary, compile_expr
-from pug.learn.analyse import Choice, maximise, ranges
+from pug.expr import compile_expr
+from pug.learn.analyse import Analysis, Choice, maximise
 from pug.learn.retrieve import Retrieval, retrieve
 from pug.learn.target import Target, lookahead
 from pug.memory import KnowledgeBase
@@ -47,7 +47,7 @@ class Chain:
     retrieval: Retrieval
     rates: frozenset[str]
 
-    def graded(self, kb: KnowledgeBase, choice: Choice, env: dict) -> Choice:
+    def graded(self, analysis: Analysis, choice: Choice) -> Choice:
         """The choice with ?umax the largest change a full step makes *from rest* (every
         rate of the chain at 0) over the reachable range: the affordance is 1 when a
         step moves the target at rest as much as a step from rest can (a brake's step
@@ -56,11 +56,10 @@ class Chain:
         the largest gain there is reached only at absurd speeds and would leave every
         real step a grade near 0."""
         g = choice.gains
-        library = FunctionLibrary({**kb.functions, **{f.name: f for f in self.target.functions}})
-        box = ranges(kb, self.target, self.retrieval, env)
+        env = analysis.env
         at_rest = {r: 0.0 for r in self.rates}
-        box.update({r: (0.0, 0.0) for r in self.rates if r in box})
-        full = compile_expr(ast.Call("abs", (ast.Call("-", (g.full_next, g.now)),)), library)
+        box = {**analysis.box, **{r: (0.0, 0.0) for r in self.rates if r in analysis.box}}
+        full = compile_expr(ast.Call("abs", (ast.Call("-", (g.full_next, g.now)),)), analysis.library)
         umax = maximise(full, box, {**env, **at_rest})
         return dataclasses.replace(choice, umax=float(f"{umax:.6g}")) if umax > 0.0 else choice
 

@@ -191,9 +191,7 @@ def _unify(
                     slots[slot.attr] = value
                 elif isinstance(mine, (ast.Num, ast.Sym, ast.Str)) and mine != value:
                     return None  # the process never applies to this kind of entity
-    defs: dict[str, ast.Expr] = dict(names)
-    for b in process.binds:
-        defs[b.var] = algebra.substitute(b.expr, defs)
+    defs = algebra.bind_defs(process.binds, names)
     increments: dict[str, ast.Expr] = {}
     for change in process.changes:
         ent = change.get("id")
