@@ -53,7 +53,9 @@ def analyse_target(kb: KnowledgeBase, goal: Goal) -> Target:
     if not head_ids:
         raise LearningFailure(f"{goal.text()}: concept '{concept.name}' has no ^id variables in its head")
     full = algebra.inline_binds(concept.veracity, concept.binds)
-    core, veracity, functions = _as_functions(kb, concept.name, algebra.graded_core(full, kb.functions), algebra.clip01(full))
+    core, veracity, functions = _as_functions(
+        kb, concept.name, algebra.graded_core(full, kb.functions), algebra.clip01(full)
+    )
     taken = set()  # T's binds are inlined into its functions, so only element variables stay
     for p in (concept.head, *concept.elements):
         taken |= set(scope.pattern_vars(p))
