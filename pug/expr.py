@@ -262,7 +262,9 @@ class _Gen:
         self.temps = 0
         self._interned: dict[tuple, int] = {}
         self._region: _Region | None = None
-        self._pkeys: dict[int, int] = {}  # id(node) -> structural key, in the open region
+        # id(node) -> structural key; nodes outlive the generator (they are the kb's)
+        self._pkeys: dict[int, int] = {}
+        self._counted: dict[tuple, dict[int, int]] = {}  # region's expressions -> counts
         self._ekeys: dict[int, int] = {}  # id(node) -> exact key, for the current gen()
 
     def const(self, value: object) -> str:
@@ -279,15 +281,17 @@ class _Gen:
     # ------------------------------------------------------------ common sub-expressions
     def open_region(self, exprs) -> None:
         """Share common sub-expressions among `exprs`, generated next in this order."""
-        counts: dict[int, int] = {}
-        self._pkeys = {}
-        for e in exprs:
-            self._count(e, counts)
+        exprs = tuple(exprs)
+        ids = tuple(map(id, exprs))  # the same structure, unrolled per entity combination
+        counts = self._counted.get(ids)
+        if counts is None:
+            counts = self._counted[ids] = {}
+            for e in exprs:
+                self._count(e, counts)
         self._region = _Region(counts)
 
     def close_region(self) -> None:
         self._region = None
-        self._pkeys = {}
 
     def _count(self, e: ast.Expr, counts: dict[int, int]) -> int:
         k = self._key(e, self._pkeys, None)

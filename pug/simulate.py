@@ -100,25 +100,29 @@ class Simulator:
         needs = self.needs(intentions, goals)
         achieved = (lambda s: all(g.veracity(s) >= threshold for g in goals)) if goals else (lambda s: False)
         states: list[BeliefState] = []
+        done = False  # the last state achieves the goals (the rollout stops at the first)
         last = self._recent.pop(key, None)
         if last is not None and last.states and self._same(state, last.states[0]):
             self.reused += 1
             for s in last.states[1:]:
                 states.append(s)
                 if achieved(s):
+                    done = True
                     break
         current = states[-1] if states else state
-        while len(states) < h and not (states and achieved(states[-1])):
+        while len(states) < h and not done:
             current = self.step(current, intentions, needs)
             states.append(current)
-        trajectory = self._judge(states, goals, threshold, h)
+            done = achieved(current)
+        trajectory = self._judge(states, h, done)
         self._recent[key] = trajectory
         if len(self._recent) > RECENT_KEPT:
             self._recent.pop(next(iter(self._recent)))
         return trajectory
 
-    def _judge(self, states: list[BeliefState], goals, threshold: float, h: int) -> Trajectory:
-        """Sum the utilities along the states; an achieving state holds to the horizon."""
+    def _judge(self, states: list[BeliefState], h: int, done: bool) -> Trajectory:
+        """Sum the utilities along the states; when the last achieves the goals (`done`),
+        its value holds to the horizon."""
         utility = 0.0
         negatives: list[tuple[int, Belief]] = []
         for t, current in enumerate(states):
@@ -134,10 +138,8 @@ class Simulator:
                 now += b.utility
                 if b.utility < 0.0:
                     negatives.append((t, b))
-            if goals and all(g.veracity(current) >= threshold for g in goals):
-                # achieved: the rest of the horizon would hold the same value
-                utility += (h - t - 1) * now
-                break
+        if done:  # achieved: the rest of the horizon would hold the same value
+            utility += (h - len(states)) * now
         return Trajectory(states, utility, negatives)
 
     def _same(self, a: BeliefState, b: BeliefState) -> bool:
