@@ -283,6 +283,39 @@ def test_a_support_that_does_not_touch_the_goal_is_kept():
     assert kb.learned[-1].name == "turn-plus-for-move-plus" and not learner.failures
 
 
+def test_too_cold_the_greenhouse_learns_the_heater():
+    """At 15.5 with the ideal 25 the comfort is clipped at 0 inside *comfort; read
+    through, heating helps now and venting (which only cools) does not, so only the
+    heater is learned (it used to learn the vent alone, and nothing ran)."""
+    kb = load([DOMAINS / "greenhouse.pug"])
+    percepts = {
+        "vent": [{"id": "V1", "of": "G1", "open": 0.0}],
+        "heater": [{"id": "H1", "of": "G1", "power": 0.0}],
+        "greenhouse": [{"id": "G1", "temperature": 15.5, "outside": 2.0, "ideal": 25.0}],
+    }
+    assert Learner(kb).learn(Goal("comfortable-plants", "G1"), state_of(kb, percepts), frozenset(), "t", 0)
+    assert [f.control[0].type for f in kb.learned if isinstance(f, ast.Skill)] == ["heater"]
+
+
+def test_just_above_its_mark_a_cistern_learns_the_drain():
+    """The level may rise to the header's 11.2 (where feeding stops), so the range
+    reaches where a full drain step helps; and here, 0.12 above the mark, the executed
+    step helps although a full one overshoots. Only the drain is learned."""
+    kb = load([DOMAINS / "cistern.pug"])
+    percepts = {
+        "header": [{"id": "H1", "level": 11.2}],
+        "feed": [{"id": "V1", "from": "H1", "to": "T1", "open": 0.0}],
+        "drain": [{"id": "D1", "of": "T1", "open": 0.0}],
+        "cistern": [{"id": "T1", "level": 6.1, "mark": 5.98}],
+    }
+    target, retrieval, env = pipeline(kb, Goal("at-mark", "T1"), percepts)
+    analysis = prepare(kb, target, retrieval, env)
+    assert analysis.box["l"] == pytest.approx((0.0, 11.2))
+    [drain] = [c for c in retrieval.controls() if c.entity_type == "drain"]
+    choice = choose(analysis, drain, set())
+    assert choice.gains.sign == 1.0 and choice.helps_now
+
+
 BOLT = (DOMAINS / "bolt.pug").read_text(encoding="utf-8")
 
 
