@@ -88,15 +88,15 @@ class KnowledgeBase:
 
     def _positioned(self, form: ast.Concept | ast.Skill) -> ast.Concept | ast.Skill:
         from pug.syntax.builder import build
-        from pug.syntax.printer import print_form
-        from pug.syntax.reader import read
+        from pug.syntax.printer import positioned
 
         spec = form_of(form)
-        text = print_form(form)
         comment = getattr(form, "comment", None)  # a learned function carries none
         why = comment.splitlines()[0].removeprefix("learned by pug: ") if comment else ""
         file = f"learned {spec.keyword} {form.name}" + (f" ({why})" if why else "")
-        module, errors = build(read(text, file)[0], file, text)
+        # the printed text with the spans a reader would give it (no reparse)
+        text, sexpr = positioned(form, file)
+        module, errors = build((sexpr,), file, text)
         if errors or len(module.forms) != 1:  # the printer and reader disagree: a bug, keep the form as given
             return form
         self.sources[file] = text

@@ -462,3 +462,37 @@ def test_a_fault_inside_a_learned_form_names_the_form_and_its_goal():
     shown = info.value.render(kb.sources)
     assert shown.startswith("learned concept c (scenario s, cycle 3, goal (g ^id R1)):4:13: error: division by zero")
     assert "  :veracity (/ 1.0 ?d))" in shown
+
+
+# ---------------------------------------------------------------- learned forms' positions
+
+
+def _with_spans(node):
+    if isinstance(node, Atom):
+        return [(node.kind, node.text, node.span)]
+    return [("list", None, node.span), *(x for item in node.items for x in _with_spans(item))]
+
+
+def _all_forms():
+    from pug.session import bundled, make_session
+
+    kb = load([str(bundled("scenarios/avoid-obstacles.pug")), str(bundled("kb/rover-skills.pug"))])
+    session = make_session(bundled("scenarios/avoid-obstacles.pug"), learn=True)
+    session.agent.run()
+    learned = [f for f in session.agent.kb.learned]
+    cart = load([str(bundled("scenarios/cart.pug"))])
+    return [*kb.concepts.values(), *kb.skills.values(), *kb.functions.values(), *cart.processes.values(), *learned]
+
+
+def test_a_printed_form_carries_exactly_the_positions_reading_its_text_gives():
+    """The learner's forms are positioned in their printed text without a reparse: the
+    spans the printer records are the reader's, node for node (comments included)."""
+    from pug.syntax.printer import positioned, print_form
+
+    forms = _all_forms()
+    assert any(getattr(f, "comment", None) for f in forms)  # provenance comments shift the lines
+    for form in forms:
+        text, sexpr = positioned(form, "learned")
+        assert text == print_form(form)
+        [again], _comments = read(text, "learned")
+        assert _with_spans(sexpr) == _with_spans(again)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import bisect
 import math
 
+from pug.errors import Span
 from pug.syntax import ast
 from pug.syntax.forms import FORM_KEYWORDS, REPEAT, Field, form_of
 from pug.syntax.sexpr import Atom, Comment, SExpr, SList
@@ -160,6 +161,32 @@ def print_form(form: ast.Form) -> str:
     return text
 
 
+def positioned(form: ast.Form, file: str) -> tuple[str, SList]:
+    """`print_form`'s text and the form's S-expression with the spans reading that text
+    as `file` would give, so a learned form gets real positions without a reparse."""
+    layout = _Layout(())
+    layout.spans = {}
+    node = to_sexpr(form)
+    out = _Out()
+    layout._node(node, out, 0, top=True)
+    text = out.finish()
+    comment = getattr(form, "comment", None)
+    offset = 0
+    if comment:
+        lines = comment.splitlines()
+        offset = len(lines)
+        text = "\n".join("; " + line if line else ";" for line in lines) + "\n" + text
+    return text, _spanned(node, layout.spans, file, offset)
+
+
+def _spanned(node: SExpr, spans: dict, file: str, offset: int) -> SExpr:
+    line, col, end_line, end_col = spans[id(node)]
+    span = Span(file, line + offset, col, end_line + offset, end_col)
+    if isinstance(node, Atom):
+        return Atom(node.kind, node.text, span)
+    return SList(tuple(_spanned(i, spans, file, offset) for i in node.items), span)
+
+
 def print_forms(forms) -> str:
     return "\n\n".join(print_form(f) for f in forms) + "\n"
 
@@ -235,6 +262,8 @@ class _Layout:
         self.comments = sorted(comments, key=lambda c: (c.line, c.column))
         self.keys = [(c.line, c.column) for c in self.comments]
         self._block_cache: dict[int, bool] = {}
+        # id(node) -> (line, column, end line, end column) as written, when asked (positioned)
+        self.spans: dict[int, tuple[int, int, int, int]] | None = None
 
     # comments strictly inside the span of `node`
     def _inside(self, node: SExpr) -> list[Comment]:
@@ -340,6 +369,30 @@ class _Layout:
         return out.finish()
 
     def _node(self, node: SExpr, out: _Out, indent: int, top: bool = False) -> None:
+        spans = self.spans
+        if spans is None:
+            self._lay(node, out, indent, top)
+            return
+        line, col = len(out.lines) + 1, out.col + 1
+        self._lay(node, out, indent, top)
+        if isinstance(node, SList) and (not node.items or id(node.items[0]) not in spans):
+            self._place_flat(node, line, col)  # written flat: its items were not visited
+        spans[id(node)] = (line, col, len(out.lines) + 1, out.col + 1)
+
+    def _place_flat(self, node: SExpr, line: int, col: int) -> int:
+        """Record the positions of a node written as `_flat(node)` from `col`; returns
+        the column after it."""
+        if isinstance(node, Atom):
+            end = col + len(node.text)
+        else:
+            end = col + 1  # "("
+            for k, item in enumerate(node.items):
+                end = self._place_flat(item, line, end + (1 if k else 0))
+            end += 1  # ")"
+        self.spans[id(node)] = (line, col, line, end)
+        return end
+
+    def _lay(self, node: SExpr, out: _Out, indent: int, top: bool) -> None:
         if isinstance(node, Atom):
             out.write(node.text)
             return
