@@ -287,6 +287,8 @@ def sweep(family, count, seed, workers, scheduler, output, kb_paths, no_learn, m
                 f"instances keeping ≥ {sweeping.MARGIN} clear",
                 f"{gaps['at_least_margin']} / {gaps['instances']} ({share:.1f}%)",
             )
+        if stats["causes"]:
+            table.add_row("failures by cause", "; ".join(f"{k}: {n}" for k, n in stats["causes"].items()))
         table.add_row("cpu seconds", f"{stats['wall_s']:.1f}")
         table.add_row(
             "slowest instance",

@@ -14,6 +14,7 @@ import json
 import math
 import os
 import time
+from collections import Counter
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -196,6 +197,15 @@ def _quantile(values: list[float], q: float) -> float:
     return values[min(len(values) - 1, max(0, math.ceil(q * len(values)) - 1))]
 
 
+def cause(row: dict) -> str | None:
+    """Why an instance failed, as a class to count: its stop reason without the
+    particulars (which intentions cancelled), or 'collision' when it reached its goals
+    but touched an obstacle on the way; None for a clean success."""
+    if row["achieved"]:
+        return "collision" if row["collisions"] else None
+    return row["reason"].split(" — ")[0]
+
+
 def summary(rows: list[dict]) -> dict:
     n = len(rows)
     achieved = sum(r["achieved"] for r in rows)
@@ -218,6 +228,7 @@ def summary(rows: list[dict]) -> dict:
             "median": _quantile(gaps, 0.5) if gaps else None,
             "at_least_margin": sum(g >= MARGIN for g in gaps),
         },
+        "causes": dict(sorted(Counter(c for r in rows if (c := cause(r))).items(), key=lambda kv: (-kv[1], kv[0]))),
         "median_wall_s": _quantile(walls, 0.5) if walls else 0.0,
         "slowest": max(rows, key=lambda r: r["wall_s"])["seed"] if rows else None,
         "slowest_wall_s": walls[-1] if walls else 0.0,

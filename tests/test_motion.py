@@ -11,8 +11,10 @@ from hypothesis import strategies as st
 from layouts import min_clearance, run_traced
 
 from pug.beliefs import Inference
+from pug.learn import Learner
 from pug.motion import MotionPlanner
 from pug.session import bundled
+from pug.state import Goal
 from pug.syntax.loader import load
 
 KB = load([bundled("kb/rover.pug")])
@@ -45,6 +47,18 @@ def test_the_rear_cone_sees_behind_and_backing_into_needs_backward_motion():
     assert state(0.5, 175.0, move=0.05).veracity("robot-backing-into", ("R1", "B1")) == 0.0
     ahead = state(0.5, 5.0, move=-0.05)
     assert ahead.veracity("in-rear-collision-cone", ("R1", "B1")) == 0.0
+
+
+@pytest.mark.parametrize(("angle", "sign"), [(170.0, "+"), (-170.0, "-"), (150.0, "+"), (-155.0, "-")])
+def test_the_learner_turns_an_obstacle_off_the_tail_the_right_way(angle, sign):
+    """An obstacle behind and to the right (angle near +180) leaves the rear cone by a
+    right turn, which moves it further round (a' = a - t): the rear cone's angle is
+    periodic, so the learner's range of angles wider than one turn does not skew it."""
+    kb = load([bundled("kb/rover.pug")])
+    goal = Goal("in-rear-collision-cone", ("R1", "B1"), True)
+    forms = Learner(kb).acquire(goal, state(1.0, angle, move=-0.05), frozenset())
+    turns = [s for s, _c, _f in forms if s.control[0].get("turn-rate") is not None]
+    assert [t.control[0].get("turn-rate").name for t in turns] == [sign]
 
 
 def test_the_margin_costs_far_less_than_a_collision():

@@ -209,3 +209,28 @@ def test_sweep_summary_reports_the_clearance_distribution_and_the_slowest_instan
     stats = summary(rows)
     assert stats["clearance"] == {"instances": 3, "min": 0.01, "p01": 0.01, "median": 0.07, "at_least_margin": 2}
     assert stats["slowest"] == 1 and stats["slowest_wall_s"] == 3.0 and stats["median_wall_s"] == 1.5
+
+
+def test_sweep_summary_counts_failures_by_cause():
+    from pug.sweep import summary
+
+    def row(achieved, reason, collisions=0):
+        return {
+            "achieved": achieved,
+            "reason": reason,
+            "collisions": collisions,
+            "cycles": 5,
+            "learned_skills": 1,
+            "wall_s": 1.0,
+            "seed": 0,
+            "min_clearance": 0.1,
+        }
+
+    rows = [
+        row(True, "goals achieved"),
+        row(True, "goals achieved", collisions=2),
+        row(False, "cycle limit"),
+        row(False, "stuck: controls cancel — R1 ^move-rate: (a R1 T) +0.1 and (b R1 B1) -0.1 cancel since cycle 3"),
+        row(False, "stuck: controls cancel — R1 ^turn-rate: (c R1 T) +1 and (d R1 B2) -1 cancel since cycle 9"),
+    ]
+    assert summary(rows)["causes"] == {"stuck: controls cancel": 2, "collision": 1, "cycle limit": 1}
