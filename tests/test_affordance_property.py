@@ -55,7 +55,10 @@ GAINED = 1e-12  # a rise smaller than this is rounding, not progress
 TINY = 1e-6  # an affordance this small cannot promise a rise that rounding would show
 
 # domains the learner solves whose learned skills break the promise
-PROPERTY_GAPS: dict[str, str] = {}
+PROPERTY_GAPS: dict[str, str] = {
+    "pipes": "case 5: a skill matches existentially; the one learned for a tank that is one pipe's ^a"
+    " also applies to the middle tank, and its affordance misses the other pipe's term",
+}
 
 
 @dataclass

@@ -26,7 +26,7 @@ import dataclasses
 from pug import scope
 from pug.beliefs import BeliefState
 from pug.learn.analyse import EPS, Analysis, Choice, choose, gain_now, prepare
-from pug.learn.build import build, kept_elements, skill_name, unique
+from pug.learn.build import build, element_id, kept_elements, skill_name, unique
 from pug.learn.chain import Chain, settle
 from pug.learn.output import HEADER, learned_source, write_learned
 from pug.learn.retrieve import Control, Retrieval, applicable, retrieve
@@ -295,33 +295,29 @@ def _role(entity_var: str | None, head_ids, entity_type: str, elements) -> objec
     ^from is the tank is not the pump whose ^to is) and its constants (^side left);
     with the shape of the skill's other elements (a room that is a wall's ^and is not
     one that is its ^between: the two skills apply to different rooms)."""
-    kinds = {_id_of(p): p.type for p in elements}
+    kinds = {element_id(p): p.type for p in elements}
 
     def links(p) -> tuple:
         out = set()
         for s in p.slots:
             if s.attr == "id":
                 continue
+            # (attribute, what it names) as strings, so that any two shapes compare
             if isinstance(s.value, ast.Var) and s.value.name in head_ids:
-                out.add((s.attr, head_ids.index(s.value.name)))
+                out.add((s.attr, "id", str(head_ids.index(s.value.name))))
             elif isinstance(s.value, ast.Var) and s.value.name in kinds:
-                out.add((s.attr, kinds[s.value.name]))
+                out.add((s.attr, "element", kinds[s.value.name]))
             elif isinstance(s.value, (ast.Sym, ast.Num, ast.Str)):
-                out.add((s.attr, str(s.value)))  # the left wiper is not the right one
+                out.add((s.attr, "constant", str(s.value)))  # the left wiper is not the right one
         return tuple(sorted(out))
 
     others = tuple(
-        sorted((p.type, links(p)) for p in elements if _id_of(p) not in head_ids and _id_of(p) != entity_var)
+        sorted((p.type, links(p)) for p in elements if element_id(p) not in head_ids and element_id(p) != entity_var)
     )
     if entity_var in head_ids:
         return (head_ids.index(entity_var), others)
-    mine = next((p for p in elements if p.type == entity_type and _id_of(p) == entity_var), None)
+    mine = next((p for p in elements if p.type == entity_type and element_id(p) == entity_var), None)
     return (entity_type, links(mine) if mine is not None else (), others)
-
-
-def _id_of(p: ast.Pattern) -> str | None:
-    v = p.get("id")
-    return v.name if isinstance(v, ast.Var) else None
 
 
 def skill_key(skill: ast.Skill) -> tuple | None:

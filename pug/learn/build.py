@@ -16,8 +16,8 @@ from __future__ import annotations
 
 from pug import algebra
 from pug.learn.analyse import Choice
-from pug.learn.retrieve import Control, Retrieval, fresh
-from pug.learn.target import Target
+from pug.learn.retrieve import Control, Retrieval
+from pug.learn.target import Target, fresh
 from pug.scope import free_vars
 from pug.syntax import ast
 
@@ -94,7 +94,7 @@ def build(
     )
     target_pattern = ast.Pattern(target.name, (ast.Slot("id", target_id),))
     head_args = tuple(ast.Var(v) for v in ids)
-    ids = {_id(p) for p in keep}
+    ids = {element_id(p) for p in keep}
     new = ast.Skill(
         head=ast.Head(skill, head_args),
         elements=tuple(_skeleton(p, ids) for p in keep),
@@ -113,7 +113,8 @@ def build(
     return new, affordance
 
 
-def _id(p: ast.Pattern) -> str | None:
+def element_id(p: ast.Pattern) -> str | None:
+    """The variable of a pattern's ^id, or None."""
     v = p.get("id")
     return v.name if isinstance(v, ast.Var) else None
 
@@ -137,8 +138,8 @@ def kept_elements(target: Target, retrieval: Retrieval, control: Control) -> lis
         p
         for i, p in enumerate(retrieval.elements)
         if i in on
-        or _id(p) in target.head_ids
-        or _id(p) == control.entity_var
+        or element_id(p) in target.head_ids
+        or element_id(p) == control.entity_var
         or any(isinstance(s.value, ast.Var) and s.value.name in used for s in p.slots if s.attr != "id")
     ]
     own = len(target.elements)  # the target's own come first, in the user's order
@@ -154,16 +155,16 @@ def _by_distance(own: list[ast.Pattern], extra: list[ast.Pattern]) -> list[ast.P
         return {s.value.name for s in p.slots if s.attr != "id" and isinstance(s.value, ast.Var)}
 
     rank: dict[int, int] = {}
-    ids = {_id(p) for p in own}  # ids reached so far ...
+    ids = {element_id(p) for p in own}  # ids reached so far ...
     named = set().union(*map(refs, own))  # ... and the ids their slots name
     level = 1
     while len(rank) < len(extra):
-        now = [k for k, p in enumerate(extra) if k not in rank and (_id(p) in named or refs(p) & ids)]
+        now = [k for k, p in enumerate(extra) if k not in rank and (element_id(p) in named or refs(p) & ids)]
         if not now:
             break
         for k in now:
             rank[k] = level
-            ids.add(_id(extra[k]))
+            ids.add(element_id(extra[k]))
             named |= refs(extra[k])
         level += 1
 
@@ -176,7 +177,7 @@ def _by_distance(own: list[ast.Pattern], extra: list[ast.Pattern]) -> list[ast.P
 
 def _pruned(p: ast.Pattern, used: set[str], keep: list[ast.Pattern]) -> ast.Pattern:
     """Drop attribute slots the affordance does not read; ids, constants and links stay."""
-    ids = {_id(k) for k in keep}
+    ids = {element_id(k) for k in keep}
     slots = tuple(
         s
         for s in p.slots

@@ -17,7 +17,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from pug import algebra
-from pug.learn.target import LearningFailure, Target
+from pug.learn.target import LearningFailure, Target, fresh
 from pug.memory import KnowledgeBase
 from pug.syntax import ast
 
@@ -80,15 +80,6 @@ class _Elements:
 
     def patterns(self) -> tuple[ast.Pattern, ...]:
         return tuple(ast.Pattern(t, tuple(ast.Slot(a, v) for a, v in slots.items())) for t, slots in self.items)
-
-
-def fresh(base: str, taken: set[str]) -> str:
-    """A variable name not in `taken` (which it joins): base, base2, base3, ..."""
-    name, n = base, 2
-    while name in taken:
-        name, n = f"{base}{n}", n + 1
-    taken.add(name)
-    return name
 
 
 def retrieve(kb: KnowledgeBase, target: Target, goal_text: str) -> Retrieval:

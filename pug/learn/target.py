@@ -182,7 +182,7 @@ def _unify_condition(cc: ast.Concept, pattern: ast.Pattern, items: list, taken: 
                 elif isinstance(have, ast.Var):
                     names[slot.value.name] = have
                 elif have is None:
-                    names[slot.value.name] = slots[slot.attr] = ast.Var(_fresh(slot.value.name, taken))
+                    names[slot.value.name] = slots[slot.attr] = ast.Var(fresh(slot.value.name, taken))
                 else:
                     return None
             elif have != slot.value:
@@ -190,7 +190,8 @@ def _unify_condition(cc: ast.Concept, pattern: ast.Pattern, items: list, taken: 
     return names
 
 
-def _fresh(base: str, taken: set) -> str:
+def fresh(base: str, taken: set[str]) -> str:
+    """A variable name not in `taken` (which it joins): base, base2, base3, ..."""
     name, n = base, 2
     while name in taken:
         name, n = f"{base}{n}", n + 1
