@@ -6,20 +6,23 @@ position moved by its velocity, a reservoir's level by a gate's opening. In one 
 control changes only the rate, so a one-step affordance cannot see the level move, and
 a goal that must also stop there (parked at a mark, at rest) is lowered by every step
 that gets the rate going. `settle` judges such a target at its *rest point*: where the
-level comes to rest if, from the state at hand, the rate is braked to 0 at a constant
-deceleration a. With g evaluated at the mean rate of the braking (R/2), the level moves
+level comes to rest if, from the state at hand, the rate is brought to its rest value
+R0 (where g vanishes: velocity 0; for clay that hardens above 500 degrees, 500) at a
+constant deceleration a. With g taken at the braking's mean rate, the level moves
 
-    L_rest = L + g(R) + (|R| / a) * g(R / 2)
+    L_rest = L + g(R) + (|R - R0| / a) * g'((R + R0) / 2)
 
-and every rate the core reads is 0 there. The deceleration is half the strength the
-skill's control step would have with the rate at rest here (§3.1: |b| x M x (1 - V), b
-the rate's gain per unit of control): under §3.1 the braking weakens in proportion to
-the remaining error, and a constant deceleration reaches the same stopping point as
-one proportional to the distance left when it is half the initial one (v^2 = 2 (c e / 2) e
-= c e^2). The projection ignores the rate's own drift (friction helps braking). The core at
-the rest point becomes the function ``*T-rest``; the analysis then runs on it as on any
-core, so an affordance > 0 promises that one executed step raises the target at its
-rest point (docs/semantics.md, §7). Pure: returns a new `Target` and its retrieval.
+where g' is g with its clips taken off (as the target's graded core is its veracity
+unclipped, so that heating from cold shows progress), and every rate the core reads is
+R0 there. The deceleration is half the strength the skill's control step would have
+with the rate at rest here (§3.1: |b| x M x (1 - V), b the rate's gain per unit of
+control): under §3.1 the braking weakens in proportion to the remaining error, and a
+constant deceleration reaches the same stopping point as one proportional to the
+distance left when it is half the initial one (v^2 = 2 (c e / 2) e = c e^2). The
+projection ignores the rate's own drift (friction helps braking). The core at the rest
+point becomes the function ``*T-rest``; the analysis then runs on it as on any core, so
+an affordance > 0 promises that one executed step raises the target at its rest point
+(docs/semantics.md, §4 "Chains"). Pure: returns a new `Target` and its retrieval.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from pug import algebra
-from pug.expr import compile_expr
+from pug.expr import FunctionLibrary, compile_expr
 from pug.learn.analyse import Analysis, Choice, maximise
 from pug.learn.retrieve import Retrieval, retrieve
 from pug.learn.target import Target, lookahead
@@ -45,7 +48,7 @@ class Chain:
 
     target: Target
     retrieval: Retrieval
-    rates: frozenset[str]
+    rates: tuple[tuple[str, float], ...]  # each rate and its value at rest
 
     def graded(self, analysis: Analysis, choice: Choice) -> Choice:
         """The choice with ?umax the largest change a full step makes *from rest* (every
@@ -57,8 +60,8 @@ class Chain:
         real step a grade near 0."""
         g = choice.gains
         env = analysis.env
-        at_rest = {r: 0.0 for r in self.rates}
-        box = {**analysis.box, **{r: (0.0, 0.0) for r in self.rates if r in analysis.box}}
+        at_rest = dict(self.rates)
+        box = {**analysis.box, **{r: (v, v) for r, v in self.rates if r in analysis.box}}
         full = compile_expr(ast.Call("abs", (ast.Call("-", (g.full_next, g.now)),)), analysis.library)
         umax = maximise(full, box, {**env, **at_rest})
         return dataclasses.replace(choice, umax=float(f"{umax:.6g}")) if umax > 0.0 else choice
@@ -71,15 +74,19 @@ def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: s
         return None
     ahead = lookahead(target, retrieval.elements, {v: [g] for v, g in levels.items()}, retrieval.taken)
     deeper = retrieve(kb, ahead, goal_text)  # what changes the rates the levels' drift reads
+    library = FunctionLibrary(kb.functions)
     rates: dict[str, str] = {}  # level -> its rate
+    graded: dict[str, ast.Expr] = {}  # level -> its increment unclipped
+    at_rest: dict[str, ast.Expr] = {}  # rate -> its value at rest
     strength: list[ast.Expr] = []
     for level, g in levels.items():
         candidates = [r for r in sorted(free_vars(g) - {level}) if _gains(deeper, r)]
         if len(candidates) != 1:
             return None  # a drift reading several driven rates: beyond this projection
-        rates[level] = candidates[0]
-        strength += _gains(deeper, candidates[0])
-    at_rest = {r: ast.Num(0.0) for r in rates.values()}
+        rate = rates[level] = candidates[0]
+        graded[level] = _unclipped(g)
+        at_rest[rate] = ast.Num(_root(graded[level], rate, library))
+        strength += _gains(deeper, rate)
     error = ast.Call("-", (ast.Num(1.0), algebra.substitute(target.veracity, at_rest)))
     decel = ast.Call(
         "*",
@@ -87,14 +94,17 @@ def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: s
     )
     mapping: dict[str, ast.Expr] = dict(at_rest)
     for level, g in levels.items():
-        r = ast.Var(rates[level])
-        half = algebra.substitute(g, {r.name: ast.Call("*", (ast.Num(0.5), r))})
-        braking = ast.Call("/", (ast.Call("*", (ast.Call("abs", (r,)), half)), decel))
+        r, r0 = ast.Var(rates[level]), at_rest[rates[level]]
+        left = ast.Call("abs", (ast.Call("-", (r, r0)),))  # how far the rate is from rest
+        mean = ast.Call("*", (ast.Num(0.5), ast.Call("+", (r, r0))))
+        half = algebra.substitute(graded[level], {r.name: mean})
+        braking = ast.Call("/", (ast.Call("*", (left, half)), decel))
         mapping[level] = ast.Call("+", (ast.Var(level), g, braking))
     core = algebra.fold(algebra.substitute(target.core, mapping))
     core, functions = _as_function(kb, target, core)
     rest = _with_core(target, core, deeper.elements, deeper.taken, functions)
-    return Chain(rest, retrieve(kb, rest, goal_text), frozenset(rates.values()))
+    rest_rates = tuple(sorted((r, float(v.value)) for r, v in at_rest.items()))
+    return Chain(rest, retrieve(kb, rest, goal_text), rest_rates)
 
 
 def _levels(target: Target, retrieval: Retrieval) -> dict[str, ast.Expr]:
@@ -127,6 +137,34 @@ def _gains(retrieval: Retrieval, rate: str) -> list[ast.Expr]:
                 step = algebra.fold(ast.Call("-", (full, rest)))
                 out.append(ast.Num(abs(step.value)) if isinstance(step, ast.Num) else ast.Call("abs", (step,)))
     return out
+
+
+def _unclipped(e: ast.Expr) -> ast.Expr:
+    """An increment with its clips taken off, as a target's graded core is its veracity
+    unclipped (pug/algebra.py): clay that hardens only above 500 degrees, ``(max 0 (/ (-
+    ?c 500) 100))``, reads ``(/ (- ?c 500) 100)``, so heating from cold shows progress."""
+    match e:
+        case ast.Call(op="min" | "max" | "clamp"):
+            core = algebra.graded_core(e)
+            return _unclipped(core) if core != e else e
+        case ast.Call(op=op, args=args):
+            return ast.Call(op, tuple(_unclipped(a) for a in args))
+    return e
+
+
+def _root(g: ast.Expr, rate: str, library: FunctionLibrary) -> float:
+    """The rate at which the level's unclipped increment vanishes, when it is linear in
+    the rate alone (the cart stops at velocity 0, the clay at 500 degrees); else 0."""
+    if free_vars(g) != {rate}:
+        return 0.0
+    fn = compile_expr(g, library)
+    try:
+        e0, e1, e2 = (float(fn({rate: x})) for x in (0.0, 1.0, 2.0))
+    except (ArithmeticError, ValueError, TypeError):
+        return 0.0
+    if abs(e1 - e0) < 1e-12 or abs((e2 - e1) - (e1 - e0)) > 1e-9:
+        return 0.0
+    return -e0 / (e1 - e0) + 0.0  # + 0.0: no -0.0 in the learned file
 
 
 def _max(exprs: list[ast.Expr]) -> ast.Expr:
