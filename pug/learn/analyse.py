@@ -21,12 +21,14 @@ maximum of the full gain is ?umax, the affordance's bound (docs/learning.md).
 
 from __future__ import annotations
 
+import heapq
 import math
 from dataclasses import dataclass
 
 from pug import algebra
 from pug.errors import PugError
 from pug.expr import FunctionLibrary, compile_expr
+from pug.learn import interval
 from pug.learn.retrieve import Control, Retrieval
 from pug.learn.target import Target
 from pug.memory import KnowledgeBase
@@ -35,7 +37,11 @@ from pug.syntax import ast
 
 EPS = 1e-9
 SAME_BEST = 0.01  # best gains this close (relatively) count as equal: the current state decides
-GRID = 32  # cells per coordinate in one sweep of the maximiser
+GRID = 32  # cells per coordinate in one line search of the local ascent
+WORK = 1500  # the branch and bound's budget: boxes split x nodes per evaluation ...
+BOXES = (6, 48)  # ... as boxes, kept within these
+ROUNDING = 1e-12  # relative error allowed a float evaluation at a box's centre
+GAP = 0.05  # an upper bound within this fraction of the best value found settles a maximisation
 
 
 @dataclass(frozen=True, slots=True)
@@ -361,31 +367,183 @@ _DEPTH = 8  # user functions calling user functions: how deep landmarks are soug
 
 
 def maximise(fn, box: dict[str, tuple[float, float]], env: dict) -> float:
-    """The largest value of fn over the box (other variables as in env): coordinate
-    ascent on a grid with golden-section refinement, from three starting points (the
-    current state clipped to the box, every variable at the box point nearest 0, the
-    box's centre). Faults (a square root of a negative) count as no value."""
-    moving = {v: b for v, b in box.items() if b[1] > b[0]}
+    """The largest value of fn over the box (other variables as in env), as found by
+    `bound`: a value fn takes at a point of the box, within GAP of the proven bound
+    unless the budget ran out. Faults (a square root of a negative) count as no value."""
+    return bound(fn, box, env)[0]
+
+
+def bound(fn, box: dict[str, tuple[float, float]], env: dict, budget: int | None = None) -> tuple[float, float]:
+    """`search`, remembered: a learner call asks for the same expression over the same
+    box more than once (a gain with no drift is both the marginal and the full gain)."""
+    try:
+        key = (fn.expr, interval.functions_read(fn.expr, fn.library), tuple(sorted(box.items())), budget)
+        key += (tuple(sorted(env.items())),)
+        hash(key)
+    except TypeError:  # an unhashable value in the state: nothing to remember by
+        return search(fn, box, env, budget)
+    if key not in _BOUNDS:
+        if len(_BOUNDS) >= BOUNDS_KEPT:
+            _BOUNDS.pop(next(iter(_BOUNDS)))
+        _BOUNDS[key] = search(fn, box, env, budget)
+    return _BOUNDS[key]
+
+
+_BOUNDS: dict[tuple, tuple[float, float]] = {}
+BOUNDS_KEPT = 256
+
+
+def search(fn, box: dict[str, tuple[float, float]], env: dict, budget: int | None = None) -> tuple[float, float]:
+    """(lower, upper): the best value of fn found at a point of the box, and a proven
+    bound on its value over the whole box (docs/learning.md, "Deciding on expressions").
+
+    Branch and bound: interval enclosures (`interval.py`) bound each box from above,
+    narrowed by the mean-value form where the gradient is known, and a box on which fn
+    is monotone in a variable shrinks to the face where it is largest; the point at
+    each box's centre, and local ascent from the current state, the point nearest 0
+    and the centre, bound the maximum from below. The box with the largest upper
+    bound is split, across the variable that moves fn most, until the bounds are
+    within GAP of each other and settle whether the maximum exceeds EPS, or `budget`
+    boxes are split (then `upper` is still a bound, only a looser one). The budget,
+    unless given, is WORK over the expression's size, within BOXES: the same time for
+    a short expression and a long one."""
+    moving = [v for v, (lo, hi) in box.items() if hi > lo]
     base = {**env, **{v: min(max(float(env[v]), lo), hi) for v, (lo, hi) in box.items()}}
-    starts = [
+    best, arg = -math.inf, base
+    for start in (
         base,
-        {**base, **{v: min(max(0.0, lo), hi) for v, (lo, hi) in moving.items()}},
-        {**base, **{v: (lo + hi) / 2 for v, (lo, hi) in moving.items()}},
-    ]
-    best = -math.inf
-    for start in starts:
-        x = dict(start)
-        fx = _value(fn, x)
-        for _round in range(4):
-            improved = False
-            for var, (lo, hi) in moving.items():
-                v, arg = _line(fn, x, var, lo, hi)
-                if v > fx + 1e-15:
-                    fx, x[var], improved = v, arg, True
-            if not improved:
-                break
-        best = max(best, fx)
-    return best
+        {**base, **{v: min(max(0.0, box[v][0]), box[v][1]) for v in moving}},
+        {**base, **{v: (box[v][0] + box[v][1]) / 2 for v in moving}},
+    ):
+        value, point = _ascend(fn, start, moving, box)
+        if value > best:
+            best, arg = value, point
+    if not moving:  # one point: its value is the answer
+        return best, best
+    tree = interval.enclosure(fn.expr, fn.library)
+    if budget is None:
+        budget = min(max(WORK // interval.size(fn.expr, fn.library), BOXES[0]), BOXES[1])
+    root = tuple(box[v] for v in moving)
+    search = _Search(fn, tree, moving, base, root)
+    up, root, grad, _, _ = search.upper(root)
+    heap = [(-up, 0, root, grad)]
+    pruned = -math.inf  # the largest upper bound of a box given up as no better than best
+    found = best
+    for count in range(budget):
+        if not heap or _settled(best, -heap[0][0]):
+            break
+        top, _, b, g = heapq.heappop(heap)
+        halves = search.split(b, g)
+        if not halves:  # as narrow as floats go: its bound stands
+            pruned = max(pruned, -top)
+        for half in halves:
+            u, half, hg, centre, value = search.upper(half)
+            if value > best:
+                best, arg = value, centre
+            if u <= _enough(best):
+                pruned = max(pruned, u)
+            else:
+                heapq.heappush(heap, (-u, 2 * count + len(heap), half, hg))
+    if best > found:  # polish the point branch and bound found
+        best = max(best, _ascend(fn, arg, moving, box)[0])
+    upper = max(best, pruned, -heap[0][0] if heap else -math.inf)
+    return best, upper
+
+
+def _enough(best: float) -> float:
+    """The upper bound that settles a maximisation whose best value found is best:
+    within GAP of it, and at most EPS when best is (so "nothing gains" is proven)."""
+    if best <= EPS:
+        return EPS
+    return best + GAP * abs(best) if math.isfinite(best) else best
+
+
+def _settled(best: float, upper: float) -> bool:
+    return upper <= _enough(best)
+
+
+class _Search:
+    """Bounds of fn over boxes (tuples of intervals over the moving variables)."""
+
+    def __init__(self, fn, tree, moving: list[str], base: dict, root: tuple) -> None:
+        self.fn = fn
+        self.tree = tree
+        self.moving = moving
+        self.base = base
+        self.widths = [hi - lo for lo, hi in root]
+        n = len(moving)
+        self.units = [tuple((1.0, 1.0) if j == i else interval.ZERO for j in range(n)) for i in range(n)]
+        self.fixed = {k: (interval.point(v), ()) for k, v in base.items()}
+
+    def enclose(self, b: tuple):
+        env = dict(self.fixed)
+        for i, var in enumerate(self.moving):
+            env[var] = (b[i], self.units[i])
+        value, grad = self.tree(env)
+        return interval.number(value) if value is not None else None, grad
+
+    def upper(self, b: tuple) -> tuple[float, tuple, object, dict, float]:
+        """An upper bound of fn over b; the box b shrinks to (where fn is monotone in
+        a variable, the face where it is largest); fn's gradient over it; its centre
+        and fn's value there (-inf where fn has none)."""
+        value, grad = self.enclose(b)
+        if grad:
+            faces = tuple(
+                (x[1], x[1]) if g[0] >= 0.0 else ((x[0], x[0]) if g[1] <= 0.0 else x)
+                for x, g in zip(b, grad, strict=True)
+            )
+            if faces != b:
+                b = faces
+                value, grad = self.enclose(b)
+        mid = [0.5 * (lo + hi) for lo, hi in b]
+        centre = {**self.base, **dict(zip(self.moving, mid, strict=True))}
+        at = _value(self.fn, centre)
+        if value is None:
+            return -math.inf, b, grad, centre, at  # no point of b has a value
+        up = value[1]
+        if grad and at > -math.inf:
+            # the mean-value form fn(c) + grad . (b - c), around the float value at the
+            # centre widened by ROUNDING
+            mean = at + ROUNDING * (1.0 + abs(at))
+            for (lo, hi), c, g in zip(b, mid, grad, strict=True):
+                mean = math.nextafter(mean + interval.mul(g, (lo - c, hi - c))[1], math.inf)
+            up = min(up, mean)
+        return up, b, grad, centre, at
+
+    def split(self, b: tuple, grad) -> list[tuple]:
+        """b halved across the variable along which fn may change most: width times
+        the largest slope, the widest relative to the root box where that is unknown
+        or unbounded (a square root's slope at 0)."""
+        rel = [(hi - lo) / w for (lo, hi), w in zip(b, self.widths, strict=True)]
+        score = rel
+        if grad:
+            change = [(hi - lo) * max(-g[0], g[1]) for (lo, hi), g in zip(b, grad, strict=True)]
+            if all(map(math.isfinite, change)) and max(change) > 0.0:
+                score = change
+            elif any(c == math.inf for c in change):
+                score = [r if c == math.inf else 0.0 for r, c in zip(rel, change, strict=True)]
+        i = max(range(len(b)), key=lambda k: (score[k], rel[k]))
+        lo, hi = b[i]
+        mid = 0.5 * (lo + hi)
+        if not lo < mid < hi:
+            return []  # as narrow as floats go
+        return [b[:i] + ((lo, mid),) + b[i + 1 :], b[:i] + ((mid, hi),) + b[i + 1 :]]
+
+
+def _ascend(fn, start: dict, moving: list[str], box: dict) -> tuple[float, dict]:
+    """Coordinate ascent from start, one grid-and-golden line search per variable."""
+    x = dict(start)
+    fx = _value(fn, x)
+    for _round in range(4):
+        improved = False
+        for var in moving:
+            lo, hi = box[var]
+            v, arg = _line(fn, x, var, lo, hi)
+            if v > fx + 1e-15:
+                fx, x[var], improved = v, arg, True
+        if not improved:
+            break
+    return fx, x
 
 
 def _line(fn, x: dict, var: str, lo: float, hi: float) -> tuple[float, float]:
@@ -399,7 +557,9 @@ def _line(fn, x: dict, var: str, lo: float, hi: float) -> tuple[float, float]:
     ratio = (math.sqrt(5) - 1) / 2
     for _ in range(30):  # golden section inside the best cell
         c, d = b - ratio * (b - a), a + ratio * (b - a)
-        if _value(fn, {**x, var: c}) >= _value(fn, {**x, var: d}):
+        fc, fd = _value(fn, {**x, var: c}), _value(fn, {**x, var: d})
+        # on a tie (a plateau beside a narrow peak) keep the side holding the best point
+        if fc > fd or (fc == fd and g <= d):
             b = d
         else:
             a = c
