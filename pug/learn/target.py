@@ -72,12 +72,7 @@ def analyse_target(kb: KnowledgeBase, goal: Goal) -> Target:
     if goal.negated:
         core = ast.Call("-", (ast.Num(1.0), core))
         veracity = ast.Call("-", (ast.Num(1.0), veracity))
-    reads: dict[str, tuple[int, str]] = {}
-    for var in sorted(free_vars(core)):
-        for i, p in enumerate(concept.elements):
-            for slot in p.slots:
-                if slot.attr != "id" and isinstance(slot.value, ast.Var) and slot.value.name == var:
-                    reads.setdefault(var, (i, slot.attr))
+    reads = reads_of(core, concept.elements)
     if not reads:
         raise LearningFailure(f"{goal.text()}: the veracity of '{concept.name}' reads no attribute of its elements")
     return Target(
@@ -91,6 +86,18 @@ def analyse_target(kb: KnowledgeBase, goal: Goal) -> Target:
         taken=frozenset(taken),
         functions=functions,
     )
+
+
+def reads_of(core: ast.Expr, elements) -> dict[str, tuple[int, str]]:
+    """variable -> (element index, attribute) for each variable the core reads, at its
+    first slot among `elements`."""
+    reads: dict[str, tuple[int, str]] = {}
+    for var in sorted(free_vars(core)):
+        for i, p in enumerate(elements):
+            for slot in p.slots:
+                if slot.attr != "id" and isinstance(slot.value, ast.Var) and slot.value.name == var:
+                    reads.setdefault(var, (i, slot.attr))
+    return reads
 
 
 def _as_functions(kb: KnowledgeBase, name: str, core: ast.Expr, veracity: ast.Expr):
@@ -207,12 +214,7 @@ def lookahead(target: Target, elements: tuple[ast.Pattern, ...], drift: dict[str
     moves is read through it. The new core reads the merged `elements`."""
     mapping = {v: algebra.fold(ast.Call("+", (ast.Var(v), *ds))) for v, ds in drift.items()}
     core = algebra.fold(algebra.substitute(target.core, mapping))
-    reads: dict[str, tuple[int, str]] = {}
-    for var in sorted(free_vars(core)):
-        for i, p in enumerate(elements):
-            for slot in p.slots:
-                if slot.attr != "id" and isinstance(slot.value, ast.Var) and slot.value.name == var:
-                    reads.setdefault(var, (i, slot.attr))
+    reads = reads_of(core, elements)
     return Target(
         concept=target.concept,
         negated=target.negated,
