@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 from pug import algebra
 from pug.expr import FunctionLibrary, compile_expr
-from pug.learn.analyse import Analysis, Choice, maximise
+from pug.learn.analyse import Analysis, Choice, gains, maximise
 from pug.learn.retrieve import Retrieval, retrieve
 from pug.learn.target import Target, lookahead
 from pug.memory import KnowledgeBase
@@ -44,27 +44,30 @@ FLOOR = 0.01  # the least error signal 1 - V the projection brakes with (V = 1 w
 
 @dataclass(frozen=True, slots=True)
 class Chain:
-    """A target judged at its rest point, its retrieval, and the rates braked to 0."""
+    """A target judged at its rest point, its retrieval, and its rates' rest values."""
 
     target: Target
     retrieval: Retrieval
     rates: tuple[tuple[str, float], ...]  # each rate and its value at rest
 
     def graded(self, analysis: Analysis, choice: Choice) -> Choice:
-        """The choice with ?umax the largest change a full step makes *from rest* (every
-        rate of the chain at 0) over the reachable range: the affordance is 1 when a
-        step moves the target at rest as much as a step from rest can (a brake's step
-        from rest only loses, so its size, not its sign, sets the scale). Over the
-        whole range the rest point's distance grows with the square of the rate, so
-        the largest gain there is reached only at absurd speeds and would leave every
-        real step a grade near 0."""
-        g = choice.gains
-        env = analysis.env
+        """The choice with ?umax the largest gain a full step of its control, either
+        sign, makes *from rest* (every rate of the chain at rest) over the reachable
+        range: the affordance is 1 when a step gains as much as the best start from rest
+        (a brake's own step from rest only loses, so the control's best start sets the
+        scale for both signs). Over the whole range the rest point's distance grows with
+        the square of the rate, so the largest gain there is reached only at absurd
+        speeds and would leave every real step a grade near 0."""
+        control = choice.gains.control
         at_rest = dict(self.rates)
         box = {**analysis.box, **{r: (v, v) for r, v in self.rates if r in analysis.box}}
-        full = compile_expr(ast.Call("abs", (ast.Call("-", (g.full_next, g.now)),)), analysis.library)
-        umax = maximise(full, box, {**env, **at_rest})
-        return dataclasses.replace(choice, umax=float(f"{umax:.6g}")) if umax > 0.0 else choice
+        best = 0.0
+        for sign in (1.0, -1.0):
+            g = gains(self.target, self.retrieval, control, sign)
+            if g is not None:
+                full = compile_expr(ast.Call("-", (g.full_next, g.now)), analysis.library)
+                best = max(best, maximise(full, box, {**analysis.env, **at_rest}))
+        return dataclasses.replace(choice, umax=float(f"{best:.6g}")) if best > 0.0 else choice
 
 
 def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: str) -> Chain | None:
@@ -95,8 +98,9 @@ def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: s
     mapping: dict[str, ast.Expr] = dict(at_rest)
     for level, g in levels.items():
         r, r0 = ast.Var(rates[level]), at_rest[rates[level]]
-        left = ast.Call("abs", (ast.Call("-", (r, r0)),))  # how far the rate is from rest
-        mean = ast.Call("*", (ast.Num(0.5), ast.Call("+", (r, r0))))
+        # how far the rate is from rest, and its mean while braking (R / 2 when R0 = 0)
+        left = ast.Call("abs", (ast.Call("-", (r, r0)) if r0.value else r,))
+        mean = ast.Call("*", (ast.Num(0.5), ast.Call("+", (r, r0)) if r0.value else r))
         half = algebra.substitute(graded[level], {r.name: mean})
         braking = ast.Call("/", (ast.Call("*", (left, half)), decel))
         mapping[level] = ast.Call("+", (ast.Var(level), g, braking))
