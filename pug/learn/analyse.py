@@ -14,7 +14,9 @@ into the target's core (§4.3, §4.5):
 Whether and which way a control can help is decided on these expressions over the
 *reachable range* of their variables (`ranges`), not over a few probe states: the
 largest marginal gain of each sign is found by maximising the expression over that
-box (`maximise`). A control whose gain is 0 in the current state (a gate that is
+box (`maximise`: branch and bound on the interval enclosures of `interval.py`, so that
+"no gain anywhere" is proven where the bounds settle, and a narrow window of gain is
+found where a grid of probes has no point). A control whose gain is 0 in the current state (a gate that is
 closed) is still learned when its gain is positive somewhere in the range. The same
 maximum of the full gain is ?umax, the affordance's bound (docs/learning.md).
 """
