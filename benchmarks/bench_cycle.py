@@ -132,16 +132,21 @@ def _cases(kb, library):
     }
     out = []
     for concept in kb.concepts.values():
+        local = dict(env)  # a bind sees the binds before it
         for b in concept.binds:
-            out.append((f"{concept.name} {b.var}", b.expr))
+            out.append((f"{concept.name} {b.var}", b.expr, dict(local)))
+            local[b.var] = evaluate(b.expr, local, library)
         if concept.veracity is not None:
-            out.append((f"{concept.name} veracity", concept.veracity))
+            out.append((f"{concept.name} veracity", concept.veracity, local))
     for process in kb.processes.values():
+        local = dict(env)
+        for b in process.binds:
+            local[b.var] = evaluate(b.expr, local, library)
         for p in process.changes:
             for s in p.slots:
                 if s.attr != "id":
-                    out.append((f"{process.name} ^{s.attr}", s.value))
-    return [(label, e, env) for label, e in out]
+                    out.append((f"{process.name} ^{s.attr}", s.value, local))
+    return out
 
 
 def bench_exprs(kb, repeat: int) -> list[dict]:
