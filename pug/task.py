@@ -223,11 +223,13 @@ class TaskPlanner:
             # and skills are sought only for what its :veracity still lacks
             own, conditions = parts
             inner = (*path, goal)
-            node.conditions = [
-                self.expand(c, state, self.threshold, depth + 1, used, inner, where)
-                for c in conditions
-                if self._below(c, state, self.threshold)
-            ]
+            node.conditions = self._in_turn(
+                [
+                    self.expand(c, state, self.threshold, depth + 1, used, inner, where)
+                    for c in conditions
+                    if self._below(c, state, self.threshold)
+                ]
+            )
             if own is not None and own >= threshold:
                 return node
         learner = self.learner if parts is None or parts[0] is not None else None  # nothing to analyse
@@ -365,6 +367,25 @@ class TaskPlanner:
         return {
             (e.get("id"), attr) for etype, attr in self.processor.kb.controls for e in state.percepts.get(etype, ())
         }
+
+    def _in_turn(self, conditions: list[GoalNode]) -> list[GoalNode]:
+        """An AND node's conditions, each dropped (it waits) while its intentions would
+        pull a control the other way from an earlier condition's: run in parallel they
+        could only cancel (docs/semantics.md §3.3, heat the kiln, then cool it)."""
+        pulls: dict[tuple, float] = {}
+        kept = []
+        for node in conditions:
+            mine = {}
+            for i in node.executing():
+                env = i.bindings()
+                for c in self.processor.skills[i.skill].controls:
+                    if c.sign:
+                        mine[(instantiate(c.entity, env), c.attr)] = c.sign
+            if any(pulls.get(k, s) != s for k, s in mine.items()):
+                continue
+            pulls.update(mine)
+            kept.append(node)
+        return kept
 
     def _contested(self, candidates: list[Intention]) -> bool:
         """Whether two candidates set the same controls (then affordances pick one)."""

@@ -30,10 +30,7 @@ DOMAINS = sorted(HERE.glob("*.pug"))
 NAMES = [p.stem for p in DOMAINS]
 
 # domain -> what the learner on main lacks for it (the case of issue 9)
-LEARNER_GAPS: dict[str, str] = {
-    "kiln": "case 6: hardened and cool, the AND tree's two conditions, are pursued in parallel"
-    " and their skills (power + through the chain, power - for cool) cancel on the kiln's power",
-}
+LEARNER_GAPS: dict[str, str] = {}
 
 
 # controls a correct run never sets, because they cannot help the goal: the heater

@@ -34,7 +34,7 @@ from pug import algebra
 from pug.expr import FunctionLibrary, compile_expr
 from pug.learn.analyse import Analysis, Choice, gains, maximise
 from pug.learn.retrieve import Retrieval, retrieve
-from pug.learn.target import Target, lookahead
+from pug.learn.target import Target, lookahead, reads_of
 from pug.memory import KnowledgeBase
 from pug.scope import free_vars
 from pug.syntax import ast
@@ -190,12 +190,8 @@ def _as_function(kb: KnowledgeBase, target: Target, core: ast.Expr):
 
 
 def _with_core(target: Target, core: ast.Expr, elements, taken, functions=None) -> Target:
-    reads: dict[str, tuple[int, str]] = {}
-    for var in sorted(free_vars(core)):
-        for i, p in enumerate(elements):
-            for slot in p.slots:
-                if slot.attr != "id" and isinstance(slot.value, ast.Var) and slot.value.name == var:
-                    reads.setdefault(var, (i, slot.attr))
+    """The target with `core` over the merged `elements`, one step deeper."""
+    reads = reads_of(core, elements)
     return dataclasses.replace(
         target,
         core=core,
