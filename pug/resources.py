@@ -47,11 +47,13 @@ def resolve(name: str, folder: str, sub: str = "") -> str:
     is neither is the user's error, listing what is bundled."""
     from pug.errors import PugError, did_you_mean
 
-    if Path(name).exists() or "/" in name or "\\" in name or name.endswith(".pug"):
+    if Path(name).exists() or name.endswith(".pug"):
         return name  # a path: a missing one is reported by the loader, at FILE:1:1
     found = bundled(f"{folder}/{sub}/{name}.pug" if sub else f"{folder}/{name}.pug")
     if found.is_file():
-        return str(found)
+        return str(found)  # also a name inside a bundled folder: "families/approach"
+    if "/" in name or "\\" in name:
+        return name  # a path after all: the loader reports it missing
     names = bundled_names(folder, sub)
     what = "family" if sub == "families" else "scenario"
     raise PugError(

@@ -6,6 +6,8 @@ from __future__ import annotations
 import tomllib
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -30,3 +32,15 @@ def test_every_shipped_data_folder_is_mapped_from_the_top_level_and_holds_its_fi
     folders = {d.name for d in ROOT.iterdir() if d.is_dir()}
     assert {"grammars", "kb", "scenarios"} <= folders
     assert not list((ROOT / "pug").rglob("*.pug")) and not list((ROOT / "pug").rglob("*.lark"))
+
+
+def test_bundled_names_resolve_also_inside_a_subfolder(tmp_path, monkeypatch):
+    from pug.errors import PugError
+    from pug.resources import resolve
+
+    monkeypatch.chdir(tmp_path)
+    assert Path(resolve("approach", "scenarios")).is_file()
+    assert Path(resolve("families/approach", "scenarios")).is_file()  # pug.gym.ScenarioEnv("families/approach")
+    assert resolve("lab/mine", "scenarios") == "lab/mine"  # a path: the loader reports it missing
+    with pytest.raises(PugError, match="did you mean 'approach'"):
+        resolve("aproach", "scenarios")
