@@ -142,7 +142,7 @@ def _conditions_veracity(kb: KnowledgeBase, conditions, names: dict, items: list
         own: list[ast.Expr] = []
         if cc.veracity is not None:
             full = algebra.inline_binds(cc.veracity, cc.binds)
-            _core, v, new = _as_functions(kb, cc.name, algebra.graded_core(full), algebra.clip01(full))
+            _core, v, new = _as_functions(kb, cc.name, algebra.graded_core(full, kb.functions), algebra.clip01(full))
             own.append(algebra.substitute(v, mine))
             functions += [f for f in new if f.name.endswith("-v")]
         deeper, new = _conditions_veracity(kb, cc.conditions, mine, trial, taken, (*seen, cc.name))
