@@ -5,8 +5,9 @@ Every process whose :changes touch an attribute the target's core reads is
 changed entity is the target's element with that ^id; another process entity is the
 target's element with the same ^id variable, the element named by a link attribute
 (``(heater ^id ?h ^room ?r)`` next to the room ``?r``), or the only element of its
-type; any other entity becomes an extra element. Ids are unified before anything else,
-so neither the order of the process's :elements nor the target's changes the result.
+type when their links agree; any other entity becomes an extra element. Ids are
+unified before anything else, so neither the order of the process's :elements nor
+the target's changes the result.
 Controls are keyed by (entity variable, attribute): two entities of one type keep
 their own controls. Pure: it returns the merged elements and the instances.
 """
@@ -137,7 +138,12 @@ def _unify(
         if k in where:
             continue
         same = [j for j in by_type.get(p.type, []) if j < elements.own]  # never another unification's extra
-        if len(same) == 1 and same[0] != index and same[0] not in where.values():
+        if (
+            len(same) == 1
+            and same[0] != index
+            and same[0] not in where.values()
+            and _links_agree(p, same[0], patterns, ids, where, elements)
+        ):
             where[k] = same[0]
     for k, p in enumerate(patterns):
         if k not in where:
@@ -172,6 +178,8 @@ def _unify(
                 if value.name in names:
                     if mine is None:
                         slots[slot.attr] = names[value.name]  # a link, kept in the elements
+                    elif mine != names[value.name] and value.name in ids:
+                        return None  # the element links elsewhere: not this unification
                     continue
                 if mine is None:
                     mine = ast.Var(elements.fresh(value.name))
@@ -251,6 +259,21 @@ def applicable(
     elements = tuple(retrieval.elements[i] for i in order)
     kept = [dataclasses.replace(inst, uses=tuple(sorted(where[i] for i in inst.uses))) for inst in kept]
     return Retrieval(elements, tuple(kept), retrieval.taken), env
+
+
+def _links_agree(p: ast.Pattern, j: int, patterns, ids, where: dict[int, int], elements: _Elements) -> bool:
+    """Whether element j can be pattern p: no link of p to an entity already placed
+    contradicts a link j already has (the belt into the goal's station is not the belt
+    into its source, though both are the only belt among the target's elements)."""
+    mine = elements.items[j][1]
+    for slot in p.slots:
+        if slot.attr == "id" or not isinstance(slot.value, ast.Var):
+            continue
+        have = mine.get(slot.attr)
+        for k2, j2 in where.items():
+            if ids[k2] == slot.value.name and isinstance(have, ast.Var) and have.name != elements.id_var(j2):
+                return False
+    return True
 
 
 def _linked(patterns, ids, k: int, where: dict[int, int], elements: _Elements) -> int | None:
