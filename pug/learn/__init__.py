@@ -24,7 +24,7 @@ from __future__ import annotations
 import dataclasses
 
 from pug import scope
-from pug.beliefs import BeliefState
+from pug.beliefs import BeliefState, CPattern
 from pug.learn.analyse import EPS, Analysis, Choice, choose, gain_now, prepare
 from pug.learn.build import build, element_id, kept_elements, skill_name, unique
 from pug.learn.chain import Chain, settle
@@ -230,7 +230,7 @@ def _served(kb: KnowledgeBase, goal: Goal):
         for skill in kb.skills.values():
             for cond in skill.conditions:
                 if isinstance(cond, ast.Pattern) and cond.type == goal.predicate and skill.target is not None:
-                    env = _bind(cond.get("id"), goal.id, {})
+                    env = CPattern(ast.Pattern(cond.type, (ast.Slot("id", cond.get("id")),))).match({"id": goal.id}, {})
                     if env is not None:
                         above = goal_of(skill.target, env)
                         break
@@ -240,26 +240,6 @@ def _served(kb: KnowledgeBase, goal: Goal):
             return
         yield above
         goal = above
-
-
-def _bind(pattern: ast.Value | None, value: object, env: dict) -> dict | None:
-    """Bindings that make an ^id pattern (a variable, a constant or a tuple) `value`."""
-    match pattern:
-        case ast.Var(name=n):
-            if n in env and env[n] != value:
-                return None
-            return {**env, n: value}
-        case ast.Tuple(items=items):
-            if not isinstance(value, tuple) or len(value) != len(items):
-                return None
-            for item, v in zip(items, value, strict=True):
-                env = _bind(item, v, env)
-                if env is None:
-                    return None
-            return env
-        case ast.Sym(name=n) | ast.Str(value=n):
-            return env if n == value else None
-    return None
 
 
 def _fights(above: list[tuple[Goal, Analysis]], key: tuple) -> dict[float, str]:
