@@ -21,6 +21,10 @@ judged quantity is its affordance's ``?now``, the target's core where the level 
 to rest if the rate is braked from this state, read before and after the world's step
 (the world's processes, not the learned expression, make the step).
 
+A skill whose :conditions test percepts (a learned `(not (pipe ^b ?t))`: the pipe
+its affordance sums no term for is absent, docs/learning.md case 5) applies only
+where they hold; elsewhere it is no candidate, so its intentions there are not judged.
+
 States are drawn around each scenario's entities: a state of the learning run (its
 start, or one on the way to the goal), then a walk of the kb's processes under random
 control values held for a few steps at a time (so the walk goes somewhere rather than
@@ -40,7 +44,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_domains import DOMAINS, LEARNER_GAPS
 
-from pug.beliefs import CPattern, Inference, instantiate, match_elements
+from pug.beliefs import CPattern, Inference, instantiate, match_conditions, match_elements
 from pug.errors import PugError
 from pug.expr import FunctionLibrary, compile_expr
 from pug.session import make_session
@@ -55,10 +59,7 @@ GAINED = 1e-12  # a rise smaller than this is rounding, not progress
 TINY = 1e-6  # an affordance this small cannot promise a rise that rounding would show
 
 # domains the learner solves whose learned skills break the promise
-PROPERTY_GAPS: dict[str, str] = {
-    "pipes": "case 5: a skill matches existentially; the one learned for a tank that is one pipe's ^a"
-    " also applies to the middle tank, and its affordance misses the other pipe's term",
-}
+PROPERTY_GAPS: dict[str, str] = {}
 
 
 @dataclass
@@ -178,10 +179,13 @@ def judge(d: Learned, percepts: dict) -> int:
     for name in d.skills:
         cskill = d.processor.skills[name]
         rest = horizon(d, name)
+        structure = tuple(c for c in cskill.conditions if not c.is_concept)
         for intention in cskill.instances(state):
             target = intention.target
             if not 1e-9 < d.served(target, state) < 1.0 - 1e-9:
                 continue
+            if structure and next(match_conditions(structure, state, intention.bindings()), None) is None:
+                continue  # a percept condition fails: the skill does not apply here at all
 
             def measure(p: dict, intention=intention, target=target, rest=rest) -> float:
                 return rest(intention, p) if rest else d.served(target, d.inference.infer(p))

@@ -150,3 +150,37 @@ def test_a_cold_soup_near_the_peak_affords_no_full_shake(tmp_path):
         state = inference.infer({**SOUP_STATE, "pot": [{**SOUP_STATE["pot"][0], "temperature": temperature}]})
         [belief] = state.beliefs[affords].values()
         assert (belief.veracity > 0.0) == (expected > 0.0), (temperature, belief.veracity)
+
+
+ROW = {
+    "heater": [{"id": f"H{k}", "room": f"K{k}", "power": 0.0} for k in (1, 2, 3)],
+    "room": [{"id": "K1", "temperature": 11.0}, {"id": "K2", "temperature": 16.0}, {"id": "K3", "temperature": 13.0}],
+    "wall": [{"id": "W1", "between": "K1", "and": "K2"}, {"id": "W2", "between": "K2", "and": "K3"}],
+}
+
+
+def _negations(skill: ast.Skill) -> list[tuple]:
+    """The percept patterns a skill's :conditions negate, as (type, (attr, value) ...)."""
+    return sorted(
+        (c.pattern.type, *((s.attr, s.value.name) for s in c.pattern.slots))
+        for c in skill.conditions
+        if isinstance(c, ast.Not)
+    )
+
+
+def test_a_skill_learned_at_an_end_of_a_row_does_not_apply_in_the_middle(tmp_path):
+    """K1 is only a wall's ^between: the wall at its ^and is a drift alternative the
+    state lacks, so the skill sums no term for it and must not apply to K2, which is
+    both (docs/learning.md, case 5: a skill applies only where its structure is exact)."""
+    from pug.state import StateProcessor
+
+    kb = kb_of(tmp_path, ROOMS.format(wall=WALL_PARTS[0] + " " + " ".join(WALL_PARTS[1:])))
+    [end] = learn(kb, Goal("room-warm", "K1"), ROW)
+    assert _negations(end) == [("wall", ("and", "r"))]
+    middle = learn(kb, Goal("room-warm", "K2"), ROW)[-1]
+    assert _negations(middle) == []  # both walls are in its elements: exact as it is
+    inference = Inference(kb)
+    state = inference.infer(ROW)
+    cskill = StateProcessor(kb, inference).skills[end.name]
+    by_room = {i.target.id: cskill.affordance(i, state) for i in cskill.instances(state)}
+    assert by_room["K1"] > 0.0 and by_room["K2"] == 0.0

@@ -98,7 +98,12 @@ def build(
     new = ast.Skill(
         head=ast.Head(skill, head_args),
         elements=tuple(_skeleton(p, ids) for p in keep),
-        conditions=(ast.Pattern(concept, (ast.Slot("id", id_value),)),),
+        # a drift alternative the learning state lacked is absent where the skill applies:
+        # its affordance sums no term for it (a skill matches existentially otherwise)
+        conditions=(
+            ast.Pattern(concept, (ast.Slot("id", id_value),)),
+            *(ast.Not(p) for p in retrieval.absent if _links_within(p, ids)),
+        ),
         control=(
             ast.Pattern(
                 g.control.entity_type,
@@ -173,6 +178,12 @@ def _by_distance(own: list[ast.Pattern], extra: list[ast.Pattern]) -> list[ast.P
         return (rank.get(k, level), p.type, tuple(sorted(s.attr for s in p.slots)))
 
     return [extra[k] for k in sorted(range(len(extra)), key=key)]
+
+
+def _links_within(p: ast.Pattern, ids: set[str | None]) -> bool:
+    """Whether every variable of a negated pattern is an id of the skill's elements
+    (a free one would match anything and rule the skill out where it applies)."""
+    return all(s.value.name in ids for s in p.slots if isinstance(s.value, ast.Var))
 
 
 def _pruned(p: ast.Pattern, used: set[str], keep: list[ast.Pattern]) -> ast.Pattern:

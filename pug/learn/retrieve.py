@@ -52,6 +52,9 @@ class Retrieval:
     elements: tuple[ast.Pattern, ...]  # the target's elements and the extra ones, with added slots
     instances: tuple[Instance, ...]
     taken: frozenset[str]
+    # drift alternatives the learning state lacks, each as the one element linking it to
+    # the kept ones: the skill applies only where they are absent (`applicable`)
+    absent: tuple[ast.Pattern, ...] = ()
 
     def controls(self) -> list[Control]:
         out: list[Control] = []
@@ -224,7 +227,10 @@ def applicable(
     whose ^from is the goal's tank, or one whose ^to is; only what the state has is
     kept (the learned skill keeps the link, so it generalises to every such pump).
     A process driven by no control (drift) whose :conditions do not hold now adds no
-    term: a draught through a shut window does not cool the kettle."""
+    term: a draught through a shut window does not cool the kettle.
+    A drift alternative the state lacks (a pipe whose ^b is the goal's tank, where the
+    tank is only a pipe's ^a) is returned in `absent`: the skill learned here sums no
+    term for it, so it must not apply where it exists (docs/learning.md, case 5)."""
     from pug.beliefs import CCondition, CPattern, match_conditions, match_elements
 
     percepts = state.percepts
@@ -244,9 +250,12 @@ def applicable(
     if env is None:
         return None
     kept: list[Instance] = []
+    missing: list[Instance] = []
     for inst in retrieval.instances:
         trial = needed + [i for i in inst.uses if i not in needed]
         found = match(trial)
+        if found is None and not inst.controls:
+            missing.append(inst)
         if found is not None and not inst.controls and inst.conditions:
             conds = tuple(CCondition(c, concepts) for c in inst.conditions)
             if not any(v > 0.0 for _e, v in match_conditions(conds, state, found)):
@@ -258,7 +267,37 @@ def applicable(
     where = {old: new for new, old in enumerate(order)}  # `uses` index the restricted elements
     elements = tuple(retrieval.elements[i] for i in order)
     kept = [dataclasses.replace(inst, uses=tuple(sorted(where[i] for i in inst.uses))) for inst in kept]
-    return Retrieval(elements, tuple(kept), retrieval.taken), env
+    absent: list[ast.Pattern] = []
+    for inst in missing:
+        p = _absent(retrieval.elements, [i for i in inst.uses if i not in needed], elements)
+        if p is not None and p not in absent:
+            absent.append(p)
+    return Retrieval(elements, tuple(kept), retrieval.taken, tuple(absent)), env
+
+
+def _absent(merged: tuple[ast.Pattern, ...], lacking: list[int], kept: tuple[ast.Pattern, ...]) -> ast.Pattern | None:
+    """The element of a missing alternative that links it to the kept elements, with
+    only its constants and those links: ``(pipe ^b ?t)``. Its own id and its links to
+    other missing elements are left free (a `(not ...)` does not bind them), so its
+    absence says the alternative cannot apply. None when no missing element is linked
+    to a kept one by a slot of its own (the alternative is then not this skill's)."""
+    ids = {v.name for p in kept for v in [p.get("id")] if isinstance(v, ast.Var)}
+    linked = []
+    for i in lacking:
+        p = merged[i]
+        slots = tuple(
+            s
+            for s in p.slots
+            if s.attr != "id"
+            and (
+                isinstance(s.value, (ast.Num, ast.Sym, ast.Str))
+                or (isinstance(s.value, ast.Var) and s.value.name in ids)
+            )
+        )
+        if any(isinstance(s.value, ast.Var) for s in slots):
+            linked.append(ast.Pattern(p.type, slots))
+    # one linked element says it all; several would need their conjunction negated
+    return linked[0] if len(linked) == 1 else None
 
 
 def _links_agree(p: ast.Pattern, j: int, patterns, ids, where: dict[int, int], elements: _Elements) -> bool:
