@@ -211,3 +211,12 @@ def test_a_repeated_call_is_evaluated_once():
     e = expr("(+ (*probe ?x) (* (*probe ?x) (*probe ?x)) (if (> ?x 0.0) (*probe ?x) 0.0))")
     assert compile_expr(e, lib)({"x": 1.5}) == 3.0 + 9.0 + 3.0
     assert calls == [1.5]
+
+
+def test_user_text_never_becomes_generated_code(tmp_path, monkeypatch):
+    # strings and symbols reach the generated code as constants, never as source text
+    monkeypatch.chdir(tmp_path)
+    payload = "\"x') or __import__('pathlib').Path('pwned').touch() or ('\""
+    for text in (f"(= ?s {payload})", f"(if (= ?s {payload}) 1.0 0.0)"):
+        compiled, walked = both(text, {"s": "x"})
+        assert compiled == walked and not (tmp_path / "pwned").exists()
