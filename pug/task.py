@@ -105,7 +105,8 @@ class TaskPlanner:
         self._last: _Plan | None = None
         self._retrieved: dict[tuple, list[Intention]] = {}  # (goal, used) -> instances, per layer
         self._retrieved_layer: object = None
-        self._controls_of: dict[Intention, frozenset] = {}
+        # intention -> the controls it sets, and the sign it pulls each one (0: a set value)
+        self._controls_of: dict[Intention, tuple[frozenset, dict]] = {}
         self.reused = 0  # plans that reused the last tree
 
     def _unrepeatable(self, learner: LearnHook) -> LearnHook:
@@ -353,13 +354,16 @@ class TaskPlanner:
 
     def controls_of(self, intention: Intention) -> frozenset:
         """The (entity id, attribute) controls an intention sets."""
+        return self._control_signs(intention)[0]
+
+    def _control_signs(self, intention: Intention) -> tuple[frozenset, dict]:
         out = self._controls_of.get(intention)
         if out is None:
             env = intention.bindings()
-            cskill = self.processor.skills[intention.skill]
-            out = self._controls_of[intention] = frozenset(
-                (instantiate(c.entity, env), c.attr) for c in cskill.controls
-            )
+            signs = {
+                (instantiate(c.entity, env), c.attr): c.sign for c in self.processor.skills[intention.skill].controls
+            }
+            out = self._controls_of[intention] = (frozenset(signs), signs)
         return out
 
     def _all_controls(self, state: BeliefState) -> set:
@@ -375,12 +379,7 @@ class TaskPlanner:
         pulls: dict[tuple, float] = {}
         kept = []
         for node in conditions:
-            mine = {}
-            for i in node.executing():
-                env = i.bindings()
-                for c in self.processor.skills[i.skill].controls:
-                    if c.sign:
-                        mine[(instantiate(c.entity, env), c.attr)] = c.sign
+            mine = {k: s for i in node.executing() for k, s in self._control_signs(i)[1].items() if s}
             if any(pulls.get(k, s) != s for k, s in mine.items()):
                 continue
             pulls.update(mine)
