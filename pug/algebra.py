@@ -83,9 +83,11 @@ def graded_core(e: ast.Expr, functions: Mapping[str, ast.Function] | None = None
     functions = functions or {}
     match e:
         case ast.Cond(clauses=cs):
-            graded = [c.value for c in cs if not is_constant(c.value)]
+            graded = [i for i, c in enumerate(cs) if not is_constant(c.value)]
+            if len(graded) == 1:
+                return graded_core(cs[graded[0]].value, functions)
             if graded:
-                return graded_core(graded[-1], functions)
+                return _pieces_core(cs, graded)
             return e
         case ast.Call(op="min" | "max", args=args):
             graded = [a for a in args if not is_constant(a)]
@@ -99,6 +101,24 @@ def graded_core(e: ast.Expr, functions: Mapping[str, ast.Function] | None = None
             if inner != fn.body:
                 return substitute(inner, dict(zip(fn.params, args, strict=True)))
     return e
+
+
+def _pieces_core(cs: tuple[ast.CondClause, ...], graded: list[int]) -> ast.Cond:
+    """The core of a veracity graded in several pieces (a band from 37 to 38 rising
+    from 33 and falling to 42): each piece kept where it stands, and a floor (a
+    constant 0 or less) carried on by the piece next to it, the one before it or, for a
+    leading floor, the one after (they meet at 0, so the core is continuous). Taking any
+    one piece for the whole would reverse the sign on the other side of the band; a
+    plateau at the top stays, as the goal's own region."""
+    out = []
+    for i, c in enumerate(cs):
+        value = c.value
+        floor = fold(value) if i not in graded else None
+        if isinstance(floor, ast.Num) and floor.value <= 0.0:
+            before = [j for j in graded if j < i]
+            value = cs[before[-1] if before else graded[0]].value
+        out.append(ast.CondClause(c.test, value))
+    return ast.Cond(tuple(out))
 
 
 def fold(e: ast.Expr) -> ast.Expr:

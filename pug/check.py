@@ -200,13 +200,11 @@ class Checker:
         incomplete: bool = False,
     ) -> None:
         self.kb = kb
-        if modules is None:
-            forms: list[ast.Form] = []
-            for name in TABLES:
-                table = getattr(kb, name)
-                forms.extend(table.values() if isinstance(table, dict) else table)
-        else:
-            forms = [f for m in modules for f in m.forms]
+        loaded: list[ast.Form] = []
+        for name in TABLES:
+            table = getattr(kb, name)
+            loaded.extend(table.values() if isinstance(table, dict) else table)
+        forms = loaded if modules is None else [f for m in modules for f in m.forms]
         self.forms = forms
         self.broken = broken
         self.incomplete = incomplete
@@ -220,7 +218,9 @@ class Checker:
         # :entities or a control declaration
         self.entity_types: dict[str, Span | None] = {}
         self.declared_types: dict[str, Span | None] = {}
-        for form in forms:
+        # the types come from everything loaded, so that forms checked on their own (a
+        # learned skill) know the types their knowledge base and scenario use
+        for form in (*forms, *loaded):
             if isinstance(form, (ast.Concept, ast.Skill, ast.Process, ast.Motive)):
                 for p in form.elements:
                     self.entity_types.setdefault(p.type, p.span)

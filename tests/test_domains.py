@@ -44,6 +44,10 @@ NEVER_SET: dict[str, list[tuple[str, str]]] = {
     "heater-link-reordered": [("H1", "power")],
     "puck": [("P1", "thrust")],
     "puck-reordered": [("P1", "thrust")],
+    "troughs": [("W1", "flow"), ("W2", "flow")],  # the taps of the two other troughs
+    "boiler": [("S1", "power")],  # its radiator is in the other room
+    "dinner": [("S1", "heat")],  # the pot the table does not name
+    "dead-supply": [("H1", "power")],  # its mains is off
 }
 
 

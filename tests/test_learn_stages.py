@@ -458,3 +458,74 @@ def test_a_one_file_domain_is_included_so_the_learned_file_checks_alone(tmp_path
     assert runner.invoke(main, ["check", "out/L.pug"]).exit_code == 0
     r = runner.invoke(main, ["run", str(domain), "--kb", "out/L.pug", "--no-learn", "-q"])
     assert r.exit_code == 0
+
+
+# ---------------------------------------------------------------- unseen shapes (probe)
+
+
+def test_a_gate_behind_a_gate_still_reaches_its_stop(tmp_path):
+    """case 1, two levels: the valve opens only as far as a latch is released, and the
+    latch is shut now; cranking still stops the opening at 1, whatever the latch, so
+    the pump's range keeps the open valve and the pump is learned (affordance 0 now)."""
+    kb = kb_of(
+        tmp_path,
+        SPRINKLER.replace(
+            "(valve ^id ?v ^crank ?k ^opening ?o))", "(valve ^id ?v ^crank ?k ^opening ?o ^released ?r))"
+        ).replace("(* 0.2 ?k (- 1.0 ?o))", "(* 0.2 ?k ?r (- 1.0 ?o))"),
+    )
+    state = {**SPRINKLER_STATE, "valve": [{"id": "V1", "opening": 0.0, "crank": 0.0, "released": 0.0}]}
+    target, retrieval, env = pipeline(kb, Goal("lawn-wet", "G1"), state)
+    analysis = prepare(kb, target, retrieval, env)
+    [opening] = [p.get("opening").name for p in retrieval.elements if p.type == "valve"]
+    assert analysis.box[opening] == (0.0, 1.0)
+    [control] = retrieval.controls()
+    choice = choose(analysis, control, set())
+    assert choice.gains.sign == 1.0 and not choice.helps_now
+
+
+BAND = "(cond ((<= ?c 33.0) 0.0) ((< ?c 37.0) (/ (- ?c 33.0) 4.0)) ((<= ?c 38.0) 1.0) ((< ?c 42.0) (/ (- 42.0 ?c) 4.0)) (t 0.0))"
+
+
+@pytest.mark.parametrize(("temperature", "sign"), [(27.0, 1.0), (34.0, 1.0), (41.0, -1.0), (47.0, -1.0)])
+def test_a_band_graded_in_two_pieces_gives_the_sign_of_its_side(tmp_path, temperature, sign):
+    """case 4: a set-point band written as a cond with a rising and a falling piece; the
+    core keeps both pieces (and carries the floors on), so too cold learns + and too hot
+    learns -, also deep in the flat tails where the veracity is 0."""
+    kb = kb_of(
+        tmp_path,
+        HEATERS.format(heater=HEATER, room=ROOM).replace(
+            "(cond ((>= ?c 20.0) 1.0) ((<= ?c 10.0) 0.0) (t (/ (- ?c 10.0) 10.0)))", BAND
+        ),
+    )
+    state = {**HEATER_STATE, "room": [{"id": "K2", "temperature": 12.0}, {"id": "K1", "temperature": temperature}]}
+    target, retrieval, env = pipeline(kb, Goal("room-warm", "K1"), state)
+    analysis = prepare(kb, target, retrieval, env)
+    [control] = retrieval.controls()
+    choice = choose(analysis, control, set())
+    assert not isinstance(choice, str), choice
+    assert choice.gains.sign == sign and choice.helps_now
+
+
+def test_a_process_condition_keeps_the_link_to_its_entity(tmp_path):
+    """case 6 with case 5: the heater warms only while the supply its ^mains names is
+    on; the affordance tests that supply (the link stays), not any supply."""
+    kb = kb_of(
+        tmp_path,
+        HEATERS.format(heater="(heater ^id ?h ^power ?p ^room ?r ^mains ?m)", room=ROOM).replace(
+            "  :changes ((room", "  :conditions ((mains ^id ?m ^state on))\n  :changes ((room"
+        )
+        + "(scenario s :world process :entities ((mains ^id N1 ^state on) (heater ^id H1 ^room K1 ^mains N1)"
+        " (room ^id K1 ^temperature 11.0)) :goals ((room-warm ^id K1)))",
+    )
+    state = {
+        "mains": [{"id": "N1", "state": "on"}],
+        "heater": [{"id": "H1", "room": "K1", "mains": "N1", "power": 0.0}],
+        "room": [{"id": "K1", "temperature": 11.0}],
+    }
+    target, retrieval, env = pipeline(kb, Goal("room-warm", "K1"), state)
+    [control] = retrieval.controls()
+    choice = choose(prepare(kb, target, retrieval, env), control, set())
+    _skill, concept = build(target, retrieval, choice, "s", "affords-s")
+    [heater] = [p for p in concept.elements if p.type == "heater"]
+    [cond] = concept.conditions
+    assert heater.get("mains") == cond.get("id")

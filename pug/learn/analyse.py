@@ -203,7 +203,7 @@ def ranges(
       way by what its controls can add in HORIZON cycles at full effect, the largest
       one-step increment over the rest of the range times HORIZON (5 degrees a cycle
       for the rover's turn: 180 degrees)."""
-    changeable, free, roots = _changeable(kb, library)
+    movable, free, roots = changeable(kb, library)
     landmarks = _landmarks(target.concept, library)
     slots: dict[str, tuple[str, str]] = {}  # variable -> the (type, attribute) it reads
     box: dict[str, tuple[float, float]] = {}
@@ -216,10 +216,10 @@ def ranges(
                 continue
             slots[slot.value.name] = (p.type, slot.attr)
             box[slot.value.name] = (float(value), float(value))
-    fixed = {v: b[0] for v, b in box.items() if slots[v] not in changeable}
+    fixed = {v: b[0] for v, b in box.items() if slots[v] not in movable}
     stops = _stops(retrieval, fixed, library)
     for var, key in slots.items():
-        if key not in changeable:
+        if key not in movable:
             continue
         marks = [m if isinstance(m, float) else fixed.get(m) for m in landmarks.get(var, ())]
         points = [box[var][0], 0.0, *(m for m in marks if m is not None), *roots.get(key, ()), *stops.get(var, ())]
@@ -267,7 +267,7 @@ def _reach(step: ast.Expr, reads: dict[str, tuple[str, str]], spans, library: Fu
     return reach if math.isfinite(reach) else 0.0
 
 
-def _changeable(kb: KnowledgeBase, library: FunctionLibrary):
+def changeable(kb: KnowledgeBase, library: FunctionLibrary):
     """(type, attribute) pairs some process changes; for those a control drives freely
     (at a rate that does not read the attribute), the steps it takes with the control at
     either extreme and every other control at rest, with the (type, attribute) each of
@@ -314,10 +314,27 @@ def _changeable(kb: KnowledgeBase, library: FunctionLibrary):
                         at = algebra.substitute(expr, {k: ast.Num(u if k == c else 0.0) for k in ctl_max})
                         if c in free_vars(expr) and self_var not in free_vars(rate) and rate != ast.Num(0.0):
                             free.setdefault(key, []).append((algebra.fold(at), reads))
-                        root = _linear_root(algebra.substitute(expr, {c: ast.Num(u)}), self_var, library)
+                        root = _common_root(algebra.substitute(expr, {c: ast.Num(u)}), self_var, library)
                         if root is not None:
                             roots.setdefault(key, []).append(root)
     return changeable, free, roots
+
+
+def _common_root(expr: ast.Expr, var: str | None, library: FunctionLibrary) -> float | None:
+    """Where expr, linear in var, crosses 0 whatever the other variables it reads: a
+    hatch that swings open as far as its latch is released, ``(* 0.25 ?r (- 1 ?o))``,
+    stops at 1 for every ?r > 0 (a gate behind a gate). The others are tried at a few
+    values; a root that moves with them is no landmark."""
+    others = sorted(free_vars(expr) - {var})
+    if var is None or var not in free_vars(expr):
+        return None
+    found = set()
+    for x in (1.0, 0.5, 2.0):
+        root = _linear_root(algebra.substitute(expr, {o: ast.Num(x) for o in others}), var, library)
+        if root is None:
+            return None
+        found.add(round(root, 9))
+    return found.pop() if len(found) == 1 else None
 
 
 def _linear_root(expr: ast.Expr, var: str | None, library: FunctionLibrary) -> float | None:

@@ -18,7 +18,7 @@ from pug import algebra
 from pug.learn.analyse import Choice
 from pug.learn.retrieve import Control, Retrieval
 from pug.learn.target import Target, fresh
-from pug.scope import free_vars
+from pug.scope import condition_pattern, free_vars, pattern_vars
 from pug.syntax import ast
 
 AFFORDS = "affords-"
@@ -85,6 +85,10 @@ def build(
     # like any gate (docs/learning.md)
     driving = [i for i in retrieval.instances if i.drives(g.control)]
     conditions = driving[0].conditions if len(driving) == 1 else ()
+    # the links the conditions go through stay (the heater's ^mains names the supply
+    # that must be on, not any supply)
+    for c in conditions:
+        used |= set(pattern_vars(condition_pattern(c)))
     affordance = ast.Concept(
         head=ast.Pattern(concept, (ast.Slot("id", id_value),)),
         elements=tuple(_pruned(p, used, keep) for p in keep),

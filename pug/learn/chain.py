@@ -16,7 +16,8 @@ where g' is g with its clips taken off (as the target's graded core is its verac
 unclipped, so that heating from cold shows progress), and every rate the core reads is
 R0 there. The deceleration is half the strength the skill's control step would have
 with the rate at rest here (§3.1: |b| x M x (1 - V), b the rate's gain per unit of
-control): under §3.1 the braking weakens in proportion to the remaining error, and a
+control, a gate on that gain taken open as far as the knowledge lets it): under
+§3.1 the braking weakens in proportion to the remaining error, and a
 constant deceleration reaches the same stopping point as one proportional to the
 distance left when it is half the initial one (v^2 = 2 (c e / 2) e = c e^2). The
 projection ignores the rate's own drift (friction helps braking). The core at the rest
@@ -32,6 +33,7 @@ from dataclasses import dataclass
 
 from pug import algebra
 from pug.expr import FunctionLibrary, compile_expr
+from pug.learn import analyse
 from pug.learn.analyse import Analysis, Choice, gains, maximise
 from pug.learn.retrieve import Retrieval, retrieve
 from pug.learn.target import Target, lookahead, reads_of
@@ -40,6 +42,7 @@ from pug.scope import free_vars
 from pug.syntax import ast
 
 FLOOR = 0.01  # the least error signal 1 - V the projection brakes with (V = 1 would never stop)
+NO_BRAKE = 1e-12  # the deceleration of a control whose gate is shut: no braking, no fault
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,6 +85,7 @@ def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: s
     graded: dict[str, ast.Expr] = {}  # level -> its increment unclipped
     at_rest: dict[str, ast.Expr] = {}  # rate -> its value at rest
     strength: list[ast.Expr] = []
+    gates = _gate_spans(kb, library)
     for level, g in levels.items():
         candidates = [r for r in sorted(free_vars(g) - {level}) if _gains(deeper, r)]
         if len(candidates) != 1:
@@ -89,12 +93,16 @@ def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: s
         rate = rates[level] = candidates[0]
         graded[level] = _unclipped(g)
         at_rest[rate] = ast.Num(_root(graded[level], rate, library))
-        strength += _gains(deeper, rate)
+        strength += [_opened(step, deeper, gates, library) for step in _gains(deeper, rate)]
     error = ast.Call("-", (ast.Num(1.0), algebra.substitute(target.veracity, at_rest)))
     decel = ast.Call(
         "*",
         (ast.Num(0.5), _max(strength), ast.Call("max", (ast.Num(FLOOR), error))),
     )
+    if not all(isinstance(g, ast.Num) for g in strength):
+        # a strength a shut gate with no known stop brings to 0 here: no braking, so
+        # the rest point runs off as far as the floor lets it (at rest, nowhere)
+        decel = ast.Call("max", (ast.Num(NO_BRAKE), decel))
     mapping: dict[str, ast.Expr] = dict(at_rest)
     for level, g in levels.items():
         r, r0 = ast.Var(rates[level]), at_rest[rates[level]]
@@ -141,6 +149,30 @@ def _gains(retrieval: Retrieval, rate: str) -> list[ast.Expr]:
                 step = algebra.fold(ast.Call("-", (full, rest)))
                 out.append(ast.Num(abs(step.value)) if isinstance(step, ast.Num) else ast.Call("abs", (step,)))
     return out
+
+
+def _gate_spans(kb: KnowledgeBase, library: FunctionLibrary) -> dict[tuple[str, str], tuple[float, float]]:
+    """(type, attribute) -> the span from 0 to where its own increment stops it, for
+    attributes some process moves toward a fixed stop (a clutch engaged up to 1)."""
+    _changeable, _free, roots = analyse.changeable(kb, library)
+    return {key: (min(0.0, *r), max(0.0, *r)) for key, r in roots.items() if r}
+
+
+def _opened(step: ast.Expr, retrieval: Retrieval, gates, library: FunctionLibrary) -> ast.Expr:
+    """A control's strength on a rate, |b| x M, with the gates it reads open as far as
+    the knowledge lets them: the projection brakes with what the control can do, not
+    with what a gate shut at this moment allows (a shut clutch would make braking
+    impossible, the rest point infinitely far, and shutting it look like progress).
+    Left as it is when it reads anything but such gates (a mass, a fixed setting)."""
+    reads = {
+        s.value.name: (p.type, s.attr) for p in retrieval.elements for s in p.slots if isinstance(s.value, ast.Var)
+    }
+    variables = free_vars(step)
+    if not variables or any(reads.get(v) not in gates for v in variables):
+        return step
+    box = {v: gates[reads[v]] for v in variables}
+    best = analyse.maximise(compile_expr(step, library), box, {v: hi for v, (_lo, hi) in box.items()})
+    return ast.Num(float(f"{best:.6g}")) if best > 0.0 else step
 
 
 def _unclipped(e: ast.Expr) -> ast.Expr:
