@@ -357,10 +357,12 @@ class Inference:
         self.dynamic = frozenset(kb.control_attrs()) | {
             slot.attr for p in kb.processes.values() for c in p.changes for slot in c.slots if slot.attr != "id"
         }
+        self._controls = frozenset(kb.control_attrs())
         self._layers: dict[tuple, Layer] = {}
         self._last: dict[frozenset[str] | None, Layer] = {}  # the last layer used, per subset
         self._closures: dict[frozenset[str], frozenset[str]] = {}
         self._utilities: dict = {}  # motive -> compiled utility function, shared by layers
+        self._codes: dict[tuple, dict] = {}  # layout -> concept name -> its ConceptCode
         self.layers_built = 0
         if previous is not None:
             self._inherit(previous)
@@ -381,17 +383,21 @@ class Inference:
             return
         self.dynamic = previous.dynamic  # attributes promoted there are dynamic here too
         added = set(kb.concepts) - set(old.concepts)
+
+        def same(n: str) -> bool:
+            return kb.concepts.get(n) is old.concepts[n] and not any(
+                scope.condition_pattern(c).type in added for c in old.concepts[n].conditions
+            )
+
         for (only, layout), layer in previous._layers.items():
             if only is None or layout[0] != self.dynamic:
                 continue
-            same = all(
-                kb.concepts.get(n) is old.concepts[n]
-                and not any(scope.condition_pattern(c).type in added for c in old.concepts[n].conditions)
-                for n in only
-            )
-            if same:
+            if all(same(n) for n in only):
                 layer.owner = self
                 self._layers[(only, layout)] = layer
+        for layout, codes in previous._codes.items():  # each concept's code, likewise
+            if layout[0] == self.dynamic:
+                self._codes[layout] = {n: code for n, code in codes.items() if same(n)}
 
     # ------------------------------------------------------------ specialised
     def infer(self, percepts: Percepts, only: frozenset[str] | None = None) -> BeliefState:
@@ -452,6 +458,8 @@ class Inference:
                 utilities=self._utilities,
                 processes=list(self.kb.processes.values()),
                 predict=full,
+                codes=self._codes_for(key[1]),
+                control_attrs=self._controls,
             )
             layer.owner = self
             self.layers_built += 1
@@ -460,6 +468,16 @@ class Inference:
             self._layers[key] = layer
         self._last[only] = layer
         return layer
+
+    def _codes_for(self, layout: tuple) -> dict:
+        """The concepts' compiled code for this layout, shared by its full layer and
+        subsets (kept for as many layouts as layers are)."""
+        codes = self._codes.get(layout)
+        if codes is None:
+            if len(self._codes) >= LAYERS_KEPT:
+                self._codes.pop(next(iter(self._codes)))
+            codes = self._codes[layout] = {}
+        return codes
 
     def _layout_key(self, percepts: Percepts) -> tuple:
         dyn = self.dynamic

@@ -253,6 +253,11 @@ class JoinCompiler:
 _constant = ast.constant_value
 
 
+def scope_type(condition) -> str:
+    """The type a condition's pattern names (negated or not)."""
+    return (condition.pattern if isinstance(condition, ast.Not) else condition).type
+
+
 def _num(v):
     if v.__class__ is float:
         return v
@@ -524,12 +529,43 @@ class LayerCompiler(JoinCompiler):
         return _build(source + "\n", {**self.gen.consts, **_RUNTIME, **consts}, name), source
 
 
+class ConceptCode:
+    """One concept compiled over one layout: `fn(P, T, D0 .., x0 ..)` adds its beliefs
+    to table T, reading its conditions' tables D0 .. (`deps`, None when absent) and the
+    dynamic attributes `reads` ((type, row, attr), in parameter order) that the layer's
+    prologue has read into locals; `mentioned` is what that prologue must check. Its
+    source depends only on the concept and the layout, so the full layer, every subset
+    that includes the concept and the layers after learning share one compiled function."""
+
+    __slots__ = ("concept", "fn", "source", "deps", "reads", "mentioned")
+
+    def __init__(self, concept: ast.Concept, library, names: set[str], percepts, dynamic, belief_cls) -> None:
+        self.concept = concept
+        cc = LayerCompiler(library, names, percepts, dynamic)
+        deps = []
+        for c in concept.conditions:
+            t = scope_type(c)
+            if t in names and t != concept.name and t not in deps:
+                deps.append(t)
+        self.deps = tuple(deps)
+        cc.tables = {concept.name: "T", **{d: f"D{k}" for k, d in enumerate(deps)}}
+        cc.structure(concept, lambda ver: cc.head(concept, ver, "T"))
+        self.reads = tuple(cc.reads)  # insertion order: x0, x1, ...
+        self.mentioned = {t: frozenset(a) for t, a in cc.mentioned.items()}
+        params = ", ".join(["P", "T", *(f"D{k}" for k in range(len(deps))), *cc.reads.values()])
+        self.source = f"def _concept({params}):\n" + "\n".join(cc.lines) + "\n    return None\n"
+        # no combination of these entities can match: nothing to call
+        self.fn = (
+            _build(self.source, {**cc.gen.consts, **_RUNTIME, "_Belief": belief_cls}, "_concept") if cc.lines else None
+        )
+
+
 class Layer:
     """The belief and process layers of one knowledge base specialised to one layout:
     `infer(P)` -> predicate -> id -> Belief (utilities set), `predict(P, B)` ->
     (id, attr) -> summed increment; each returns None when P has another layout."""
 
-    __slots__ = ("infer", "predict", "infer_source", "predict_source", "percepts", "dynamic", "owner")
+    __slots__ = ("infer", "predict", "advance", "infer_source", "predict_source", "percepts", "dynamic", "owner")
 
     def __init__(
         self,
@@ -544,25 +580,38 @@ class Layer:
         utilities: dict,
         processes=None,
         predict=None,
+        codes: dict | None = None,
+        control_attrs: frozenset = frozenset(),
     ) -> None:
         """`utilities`: motive -> its compiled function (compile_motive), shared by the
         layers of one kb; `predict`: another layer's process code for this layout, or
-        None to compile `processes` here."""
+        None to compile `processes` here; `codes`: concept name -> its ConceptCode for
+        this layout, shared by the layers of one layout (filled here as needed)."""
         self.percepts = percepts
         self.dynamic = dynamic
         self.owner: object = None  # the Inference that built it
-        # beliefs: every concept in dependency order, then the motives' utilities
+        # beliefs: every concept in dependency order (each one call of its compiled
+        # code), then the motives' utilities
         jc = LayerCompiler(library, names, percepts, dynamic)
         jc.tables = {c.name: f"T{k}" for k, c in enumerate(concepts)}
         opening = [f"{t} = {{}}" for t in jc.tables.values()]
+        codes = {} if codes is None else codes
         for concept in concepts:
-            table = jc.tables[concept.name]
-            jc.structure(concept, lambda ver, c=concept, t=table: jc.head(c, ver, t))
+            code = codes.get(concept.name)
+            if code is None or code.concept is not concept:
+                code = codes[concept.name] = ConceptCode(concept, library, names, percepts, dynamic, belief_cls)
+            for t, attrs in code.mentioned.items():
+                jc.mentioned.setdefault(t, set()).update(attrs)
+            if code.fn is None:
+                continue
+            args = ["P", jc.tables[concept.name], *(jc.tables.get(d, "None") for d in code.deps)]
+            args += [jc.read(*r) for r in code.reads]
+            jc.emit(f"{jc.const(code.fn)}({', '.join(args)})")
         fns = {}
         closing = ["B = {" + ", ".join(f"{jc.const(n)}: {t}" for n, t in jc.tables.items()) + "}"]
         for k, motive in enumerate(motives):
             table = jc.tables.get(motive.head.type)
-            if table is None:
+            if table is None or codes[motive.head.type].fn is None:  # no beliefs to value
                 continue
             fn = f"_m{k}"
             if motive not in utilities:
@@ -577,6 +626,7 @@ class Layer:
         self.infer, self.infer_source = jc.function("_infer", "P", opening, closing, {"_Belief": belief_cls, **fns})
         if predict is not None:
             self.predict, self.predict_source = predict.predict, predict.predict_source
+            self.advance = predict.advance
             return
         # processes: increments from every match (the first condition match of each)
         pc = LayerCompiler(library, names, percepts, dynamic)
@@ -585,6 +635,91 @@ class Layer:
             pc.first_only = bool(process.conditions)
             pc.structure(process, lambda _ver, p=process: _process_body(pc, p))
         self.predict, self.predict_source = pc.function("_predict", "P, B", ["out = {}"], ["return out"], {})
+        self.advance = _advance(library, names, percepts, dynamic, processes, control_attrs)
+
+
+def _advance(library, names, percepts, dynamic, processes, control_attrs):
+    """`fn(P, B, C)`: the percepts one simulated step later under controls C, exactly
+    `apply_increments(P', predict(P', B))` with P' = `with_controls(P, C)` (pug.state),
+    in one function with this layout's rows unrolled; None when P or C does not fit
+    the layout (the caller then composes those three). Built only where every
+    increment's key is known now and processes read no percepts but their elements
+    (looped code would read the rows before the controls are set); else None."""
+    if any(scope_type(c) not in names for p in processes for c in p.conditions):
+        return None
+    if any("id" not in row for rows in percepts.values() for row in rows):
+        return None
+    ac = _AdvanceCompiler(library, names, percepts, dynamic)
+    ac.tables = {n: f"B.get({ac.const(n)})" for n in names}
+    # the controls, as with_controls sets them: commanded values, else 0
+    known: list[tuple] = []
+    for etype, rows in percepts.items():
+        ac.mentioned.setdefault(etype, set()).update(control_attrs)
+        for j, row in enumerate(rows):
+            for attr in sorted(control_attrs & row.keys()):
+                key = (row["id"], attr)
+                known.append(key)
+                ac.emit(f"{ac.read(etype, j, attr)} = C.get({ac.const(key)}, 0.0)")
+    ac.emit("out = {}")
+    for process in processes:
+        ac.first_only = bool(process.conditions)
+        ac.structure(process, lambda _ver, p=process: _process_body(ac, p))
+    if ac.unknown:
+        return None
+    # the next rows: each attribute an increment may change, from the controlled rows
+    rows_code = []
+    for t_index, (etype, rows) in enumerate(percepts.items()):
+        ac.mentioned[etype].update(attr for (ident, attr) in ac.keys)
+        out_rows = []
+        for j, row in enumerate(rows):
+            r = f"r{t_index}_{j}"
+            changes = []
+            for attr in row:
+                key = (row["id"], attr)
+                controlled = attr in control_attrs
+                if not controlled and key not in ac.keys:
+                    continue
+                base = ac.read(etype, j, attr) if controlled else f"{r}[{ac.const(attr)}]"
+                if key in ac.keys:
+                    d = ac.fresh("d")
+                    ac.emit(f"{d} = out.get({ac.const(key)})")
+                    base = f"({base} if {d} is None else {base} + {d})"
+                changes.append(f"{ac.const(attr)}: {base}")
+            out_rows.append(f"{{**{r}, {', '.join(changes)}}}" if changes else r)
+        rows_code.append(f"{ac.const(etype)}: [{', '.join(out_rows)}]")
+    ac.depth = 1
+    opening = [
+        f"if tuple(P) != {ac.const(tuple(percepts))}: return None",
+        "for _c in C:",
+        f"    if _c not in {ac.const(frozenset(known))}: return None",
+    ]
+    fn, _source = ac.function("_advance", "P, B, C", opening, ["return {" + ", ".join(rows_code) + "}"], {})
+    return fn
+
+
+class _AdvanceCompiler(LayerCompiler):
+    """The process code of a layout, noting every increment's key (all known now, or
+    `unknown`)."""
+
+    def __init__(self, *args) -> None:
+        super().__init__(*args)
+        self.keys: set[tuple] = set()
+        self.unknown = False
+
+    def key_code(self, value, ident: str, attr: str) -> str:
+        known, v = self.known_value(value, self.scope)
+        if known:
+            self.keys.add((v, attr))
+        else:
+            self.unknown = True
+        return super().key_code(value, ident, attr)
+
+    def structure(self, form, body) -> None:
+        try:
+            self.combos(form.elements)
+        except _Unsupported:
+            self.unknown = True  # looped code reads the rows themselves
+        super().structure(form, body)
 
 
 def _process_body(pc: LayerCompiler, process: ast.Process) -> None:

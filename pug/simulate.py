@@ -55,6 +55,7 @@ class Simulator:
         self._needs: dict[tuple, frozenset[str]] = {}
         self._recent: dict[tuple, Trajectory] = {}  # the last trajectory of each intention set
         self.reused = 0  # rollouts that reused the last one, shifted by a step
+        self.composed = 0  # steps not done by the layout's advance code (its layout had none)
 
     def needs(self, intentions: Sequence[Intention], goals: Sequence[Goal] = ()) -> frozenset[str]:
         """The concepts a rollout of these intentions reads: the motives' and processes'
@@ -76,9 +77,16 @@ class Simulator:
         those concepts are inferred)."""
         active = [i for i in intentions if self.processor.skills[i.skill].affordance(i, state) > 0.0]
         controls = self.processor.controls(active, state)
+        self.states_simulated += 1
+        layer = state.layer
+        if layer is not None and layer.owner is self.inference and layer.advance is not None:
+            # the layout's own code does all three steps below at once
+            nxt = layer.advance(state.percepts, state.beliefs, controls)
+            if nxt is not None:
+                return self.inference.infer(nxt, needs)
+        self.composed += 1
         percepts = with_controls(state.percepts, controls, self.control_attrs)
         increments = self.processor.predict(BeliefState(percepts, state.beliefs, state.layer))
-        self.states_simulated += 1
         return self.inference.infer(apply_increments(percepts, increments), needs)
 
     def rollout(

@@ -199,3 +199,90 @@ def test_a_grown_kb_keeps_the_code_of_unchanged_subsets_and_it_still_agrees(s):
     state = rebuilt.infer(p, SUBSET)
     assert rebuilt.layers_built == 1
     assert beliefs(state) == beliefs(rebuilt.infer_reference(p, rebuilt.needed_for(set(SUBSET))))
+
+
+def _concept_functions(inference, only=None) -> dict:
+    """Concept name -> the compiled function the last layer for `only` calls for it."""
+    layer = inference._last[None if only is None else inference._closed(only)]
+    codes = inference._codes[inference._layout_key(layer.percepts)]
+    return {n: c.fn for n, c in codes.items() if c.fn is not None}
+
+
+@settings(max_examples=30, deadline=None)
+@given(s=scene)
+def test_each_concepts_code_is_compiled_once_per_layout_and_shared(s):
+    """The full layer, a subset and the layers of the grown kb call one compiled
+    function per concept and layout; a concept whose form changed gets its own; every
+    one of them agrees with the reference."""
+    import dataclasses
+
+    p = percepts(*s)
+    before = Inference(KB)
+    full = before.infer(p)
+    shared = _concept_functions(before)
+    before.infer(p, SUBSET)
+    assert _concept_functions(before, SUBSET) == shared  # the subset compiled nothing new
+    assert beliefs(full) == beliefs(before.infer_reference(p))
+
+    grown = KB.fork()
+    grown.add(parse_text(GROWN).forms[0])
+    after = Inference(grown, previous=before)
+    state = after.infer(p)  # the full layer holds the new concept: built again
+    assert after.layers_built == 1
+    kept = _concept_functions(after)
+    assert {n: f for n, f in kept.items() if n in shared} == shared
+    assert beliefs(state) == beliefs(after.infer_reference(p))
+
+    changed = KB.fork()
+    near = changed.concepts["near"]
+    changed.concepts["near"] = dataclasses.replace(near, veracity=parse_text("(function *x () 0.5)").forms[0].body)
+    rebuilt = Inference(changed, previous=before)
+    state = rebuilt.infer(p)
+    fresh = _concept_functions(rebuilt)
+    if "near" in shared:
+        assert fresh["near"] is not shared["near"]
+    assert {n: f for n, f in fresh.items() if n != "near" and n in shared} == {
+        n: f for n, f in shared.items() if n != "near"
+    }
+    assert beliefs(state) == beliefs(rebuilt.infer_reference(p))
+
+
+CONTROL_KEYS = [(r, a) for r in ("R0", "R1") for a in ("move-rate", "turn-rate")]
+
+
+@settings(max_examples=120, deadline=None)
+@given(first=scene, then=scene, controls=st.dictionaries(st.sampled_from(CONTROL_KEYS), st.floats(-0.1, 0.1)))
+def test_a_simulated_step_by_the_layouts_code_equals_controls_then_the_reference_increments(first, then, controls):
+    """Layer.advance is with_controls, then the generic processes' increments (reading
+    the beliefs of the state stepped from), then apply_increments: the same rows,
+    values and key order; it declines controls for entities the layout lacks."""
+    from pug.beliefs import BeliefState
+    from pug.state import apply_increments, with_controls
+
+    inference = Inference(KB)
+    processor = StateProcessor(KB, inference)
+    attrs = KB.control_attrs()
+    for robots, objects in (first, then):
+        p = percepts(robots, objects)
+        state = inference.infer(p)
+        assert state.layer.advance is not None
+        controlled = with_controls(p, controls, attrs)
+        expected = apply_increments(controlled, processor.predict_reference(BeliefState(controlled, state.beliefs)))
+        got = state.layer.advance(p, state.beliefs, controls)
+        if any(r not in {row["id"] for row in p["robot"]} for r, _a in controls):
+            assert got is None  # a control for an entity not there: another layout
+            continue
+        assert got == expected
+        assert [(t, [list(row) for row in rows]) for t, rows in got.items()] == [
+            (t, [list(row) for row in rows]) for t, rows in expected.items()
+        ]
+
+
+def test_every_simulated_step_of_the_obstacle_demo_runs_the_layouts_advance_code():
+    from pug.session import make_session
+
+    session = make_session(bundled("scenarios/avoid-obstacles.pug"), [bundled("kb/rover-skills.pug")], learn=False)
+    session.agent.run()
+    simulator = session.agent.motion.simulator
+    assert simulator.states_simulated > 100
+    assert simulator.composed == 0
