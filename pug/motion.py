@@ -196,7 +196,7 @@ class MotionPlanner:
         roots = {opt.intention for tree in trees for opt in tree.options if opt.executing}
         self.maintenance = []
         current, best = base, self.value(trajectory, goals)
-        options = self._maintenance_options(trajectory.first_negatives(), state)
+        options = self._maintenance_options(trajectory, state)
         tried: set[tuple] = {tuple(base)}
         seen = [(best, base, trajectory)]  # every candidate judged: (value, set, trajectory)
         sides: dict[tuple, tuple] = {tuple(base): ()}  # candidate -> the sides it took
@@ -221,10 +221,9 @@ class MotionPlanner:
                 t = self.simulator.rollout(state, cand, goals, self.threshold)
                 scored.append((self.value(t, goals), cand))
                 seen.append((self.value(t, goals), cand, t))
-                for b in t.first_negatives():  # new dangers met on the way
-                    for group in self._maintenance_options([b], state):
-                        if group not in options:
-                            options.append(group)
+                for group in self._maintenance_options(t, state):  # new dangers met on the way
+                    if group not in options:
+                        options.append(group)
             if not scored:
                 break
             value, cand = max(scored, key=lambda s: s[0])
@@ -324,14 +323,29 @@ class MotionPlanner:
         env = intention.bindings()
         return {(instantiate(c.entity, env), c.attr): c.sign for c in cskill.controls if c.sign}
 
-    def _maintenance_options(self, negatives: list[Belief], state: BeliefState) -> list[list[Intention]]:
-        """For each predicted negative belief, the intentions serving its maintenance subgoals."""
+    def _maintenance_options(self, trajectory: Trajectory, state: BeliefState) -> list[list[Intention]]:
+        """For each negative belief the trajectory predicts, the intentions serving its
+        maintenance subgoals. A subgoal already met now (the obstacle is not yet in the
+        cone, the robot not yet too close) is expanded in the predicted state where its
+        danger first appears, so skills are retrieved, and learned, for the state they
+        will act in, ahead of need; their affordances are 0 until that state comes near,
+        so in a rollout they stand guard and act only then."""
         groups: list[list[Intention]] = []
-        for belief in negatives:
+        soonest = trajectory.negatives[0][0] if trajectory.negatives else 0
+        ahead = None  # the full belief state where the first danger is predicted
+        for belief in trajectory.first_negatives():
             for goal in self.maintenance_goals(belief):
                 if any(node.goal == goal for node in self.maintenance):
                     continue
-                node = self.task.expand(goal, state, self.threshold, 0, frozenset(), (), "motion-planning")
+                where = state
+                if goal.veracity(state) >= self.threshold:
+                    # met now: prepare for the first danger only; later ones follow from
+                    # a plan that does not avoid it, and are judged once it does
+                    if not any(s == soonest and b.key == belief.key for s, b in trajectory.negatives):
+                        continue
+                    ahead = ahead or self.processor.inference.infer(trajectory.states[soonest].percepts)
+                    where = ahead
+                node = self.task.expand(goal, where, self.threshold, 0, frozenset(), (), "motion-planning")
                 self.maintenance.append(node)
                 group = node.executing()
                 if group:

@@ -102,7 +102,9 @@ def test_avoid_obstacles_as_in_section_5_4(tmp_path):
     session, result, records = run(SCENARIOS / "avoid-obstacles.pug", tmp_path=tmp_path)
     assert result.achieved and result.collisions == 0
     skills = [skill(session, n) for n in result.learned_skills]
-    negated = [s for s in skills if isinstance(s.target, ast.Not)]
+    # the avoidance is learned for the cone; the rover kb's margin (robot-too-close, issue
+    # 13) may get its own skill too, learned where motion planning first predicts it
+    negated = [s for s in skills if isinstance(s.target, ast.Not) and s.target.pattern.type != "robot-too-close"]
     assert negated and all(s.target.pattern.type == "in-collision-cone" for s in negated)
     first_avoid = negated[0]
     assert control_of(first_avoid) == ("turn-rate", "+")

@@ -4,6 +4,7 @@ motion planner taking one side of a control its candidate intentions pull both w
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 from hypothesis import given, settings
@@ -145,3 +146,46 @@ def test_a_robot_backing_toward_a_target_behind_an_obstacle_swerves_around_it(tm
     records = [json.loads(line) for line in trace.read_text().splitlines()]
     goals = {r["goal"] for r in records if r["type"] == "learned"}
     assert "(not (in-rear-collision-cone ^id (R1 B1)))" in goals
+
+
+THREAD = """
+(include "{rover}")
+(scenario thread
+  :world rover2d
+  :entities ((robot ^id R1 ^x 1.033038 ^y 5.792207 ^heading -14.032573 ^radius 0.15 ^fuel 50.0)
+             (object ^id T ^type target ^x 8.487962 ^y 4.834477 ^radius 0.4)
+             (object ^id B1 ^type obstacle ^x 4.16793 ^y 5.40182 ^radius 0.257175)
+             (object ^id B2 ^type obstacle ^x 6.403946 ^y 4.373098 ^radius 0.314865)
+             (object ^id B3 ^type obstacle ^x 5.914421 ^y 6.019061 ^radius 0.211946)
+             (object ^id B4 ^type obstacle ^x 2.942721 ^y 4.877915 ^radius 0.236769)
+             (object ^id B5 ^type obstacle ^x 2.942002 ^y 6.344476 ^radius 0.351037))
+  :goals ((robot-at ^id (R1 T)))
+  :max-cycles 1500)
+"""
+
+
+def test_a_danger_first_predicted_ahead_is_prepared_for_before_it_is_near(tmp_path):
+    """Obstacles sweep seed 966: the robot threads between B4 and B5, drifting toward B4.
+    The margin (robot-too-close) is met now and is predicted broken only some steps
+    ahead, so its maintenance subgoal is expanded in that predicted state: its skill
+    is learned while the robot is still clear of every obstacle's margin, and the robot
+    passes without touching (it touched B4 when the skill was learned only once the
+    margin was broken, one cycle too late)."""
+    path = tmp_path / "thread.pug"
+    path.write_text(THREAD.format(rover=bundled("kb/rover.pug")), encoding="utf-8")
+    _session, result, trace = run_traced(path, learn=True, folder=tmp_path)
+    assert result.achieved and result.collisions == 0
+    assert min_clearance(trace) > 0.05
+    records = [json.loads(line) for line in trace.read_text().splitlines()]
+    margin = [r["cycle"] for r in records if r["type"] == "learned" and "robot-too-close" in r["goal"]]
+    assert margin
+    gaps = {}
+    for r in records:
+        if r["type"] == "cycle":
+            robot = r["entities"]["R1"]
+            gaps[r["cycle"]] = min(
+                math.hypot(robot["x"] - o["x"], robot["y"] - o["y"]) - robot["radius"] - o["radius"]
+                for o in r["entities"].values()
+                if o.get("type") == "obstacle"
+            )
+    assert gaps[min(margin)] > 0.1  # learned before the margin was entered
