@@ -59,7 +59,11 @@ GAINED = 1e-12  # a rise smaller than this is rounding, not progress
 TINY = 1e-6  # an affordance this small cannot promise a rise that rounding would show
 
 # domains the learner solves whose learned skills break the promise
-PROPERTY_GAPS: dict[str, str] = {}
+PROPERTY_GAPS: dict[str, str] = {
+    "fuse": "the process world applies a process whose :conditions match whatever their veracity (a breaker "
+    "closed 0.05, veracity 0, still lets the kiln heat); the learned affordance weighs the condition by its "
+    "veracity, so it is 0 where the executed step helps (docs/learning.md section 7)",
+}
 
 
 @dataclass
@@ -186,6 +190,8 @@ def judge(d: Learned, percepts: dict) -> int:
                 continue
             if structure and next(match_conditions(structure, state, intention.bindings()), None) is None:
                 continue  # a percept condition fails: the skill does not apply here at all
+            if _one_entity_in_two_roles(d.kb.skills[name], intention.bindings()):
+                continue  # its affordance is 0 by its first clause: the skill does not apply
 
             def measure(p: dict, intention=intention, target=target, rest=rest) -> float:
                 return rest(intention, p) if rest else d.served(target, d.inference.infer(p))
@@ -207,6 +213,24 @@ def judge(d: Learned, percepts: dict) -> int:
                     after_full = measure(step(d, percepts, full))
                     assert after_full <= before + GAINED, ("affordance 0 but a full step helps", where, after_full)
     return judged
+
+
+def _one_entity_in_two_roles(skill: ast.Skill, env: dict) -> bool:
+    """Whether an instance binds the controlled entity to another of the skill's
+    elements of its type too (a slider both the middle and an end): the learner's
+    gains assume the control moves one role, and its affordance rules such an instance
+    out (docs/learning.md, case 5)."""
+    control = skill.control[0]
+    mine = control.get("id")
+    if not isinstance(mine, ast.Var) or mine.name not in env:
+        return False
+    return any(
+        p.type == control.type
+        and isinstance(v := p.get("id"), ast.Var)
+        and v.name != mine.name
+        and env.get(v.name) == env[mine.name]
+        for p in skill.elements
+    )
 
 
 def _marks(name: str) -> list:

@@ -58,6 +58,15 @@ STOPS: dict[str, tuple[str, str, str, str, float]] = {
     "joint": ("J1", "angle", "S1", "angle", 0.9),
     "winch": ("L1", "height", "K1", "height", 0.03),
     "header-tank": ("T1", "volume", "M1", "volume", 0.04),
+    "train": ("T1", "position", "S1", "position", 12.0),
+    "nanostage": ("P1", "x", "K1", "x", 0.00002),
+    "gearbox": ("T1", "x", "K1", "x", 0.04),
+}
+
+# chains that reach the goal but not without passing the mark (docs/learning.md §7)
+OVERSHOOT_GAPS: dict[str, str] = {
+    "gearbox": "a gated chain to a set-point: the rest point is projected with the error at the level "
+    "as it is, and supports that shift the gear to tune the motor's own affordance make it coast past the mark",
 }
 
 
@@ -193,6 +202,11 @@ def test_a_reload_reaches_the_goal_without_learning(domain, learned, tmp_path):
     assert not r.learned_events()
 
 
+def _overshoot_marks(name: str) -> list:
+    reason = OVERSHOOT_GAPS.get(name)
+    return [pytest.mark.xfail(reason=f"learner: {reason}", strict=True)] if reason else []
+
+
 def overshoot(records: list[dict], stop: tuple[str, str, str, str, float]) -> float:
     """How far the level went past the mark, on the far side from where it started."""
     level, attr, mark, mark_attr, _tol = stop
@@ -202,7 +216,14 @@ def overshoot(records: list[dict], stop: tuple[str, str, str, str, float]) -> fl
     return max(side * (e[level][attr] - goal) for e in cycles)
 
 
-@pytest.mark.parametrize("domain", [p for p in params() if p.values[0].stem in STOPS])
+@pytest.mark.parametrize(
+    "domain",
+    [
+        pytest.param(p.values[0], id=p.id, marks=[*p.marks, *_overshoot_marks(p.values[0].stem)])
+        for p in params()
+        if p.values[0].stem in STOPS
+    ],
+)
 def test_a_chain_stops_at_the_goal_without_overshooting(domain, learned):
     """Case 7: learned through control -> rate -> level, the skills brake in time: the
     level never passes the mark by more than the goal's own region reaches."""

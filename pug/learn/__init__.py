@@ -136,7 +136,7 @@ class Learner:
             base = (target.name, target.negated, role, control.attr)
             signs = {s for s in (1.0, -1.0) if (*base, s) in self.keys}
             barred = _fights(above, (env.get(control.entity_var), control.attr))
-            choice = choose(analysis, control, signs, barred)
+            choice = choose(analysis, control, signs, barred, eager=chain is not None)
             if isinstance(choice, str):
                 if choice == "already learned":
                     known = True

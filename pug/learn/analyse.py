@@ -24,6 +24,7 @@ maximum of the full gain is ?umax, the affordance's bound (docs/learning.md).
 from __future__ import annotations
 
 import heapq
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -119,7 +120,12 @@ def prepare(kb: KnowledgeBase, target: Target, retrieval: Retrieval, env: dict) 
 
 
 def choose(
-    analysis: Analysis, control: Control, known: set[float], barred: dict[float, str] | None = None
+    analysis: Analysis,
+    control: Control,
+    known: set[float],
+    barred: dict[float, str] | None = None,
+    *,
+    eager: bool = False,
 ) -> Choice | str:
     """The sign to learn for `control` (skipping signs in `known` and in `barred`, sign
     -> why it may not be learned), or why none.
@@ -129,7 +135,10 @@ def choose(
     in the current state, then +. A sign already learned never blocks the other: that
     one is learned as soon as the state calls for it (it helps now). A barred sign (a
     supporting step that would lower the goal it serves, see `Learner`) is never
-    learned; the other sign still may be."""
+    learned; the other sign still may be. `eager` (a chain, judged at its rest point):
+    the other sign is learned once it helps anywhere in the range, not only now, since
+    a rate that was got going must be braked, and the moment braking starts to help
+    may come while the learner is not asked (it retries a goal only after a while)."""
     barred = barred or {}
     library, box, env = analysis.library, analysis.box, analysis.env
     by_sign: dict[float, tuple[Gains, float, float, float]] = {}
@@ -149,14 +158,25 @@ def choose(
     (_, best_p, now_p, _), (_, best_m, now_m, _) = by_sign[1.0], by_sign[-1.0]
     if max(best_p, best_m) <= EPS:
         return "neither sign raises it anywhere in the reachable range"
-    if abs(best_p - best_m) > SAME_BEST * max(abs(best_p), abs(best_m)):
+    shut = max(abs(now_p), abs(now_m), abs(by_sign[1.0][3]), abs(by_sign[-1.0][3])) <= EPS
+    opened = _opened_now(analysis, by_sign) if shut else None
+    if opened is not None:
+        # no effect at all here, a shut gate: the state calls for the sign that helps
+        # here once it opens (a turn that only loses either way is no gate)
+        order = [1.0, -1.0] if opened[1.0] > opened[-1.0] else [-1.0, 1.0]
+    elif abs(best_p - best_m) > SAME_BEST * max(abs(best_p), abs(best_m)):
         order = [1.0, -1.0] if best_p > best_m else [-1.0, 1.0]
     else:
         order = [1.0, -1.0] if now_p >= now_m else [-1.0, 1.0]
     first, second = order
     if first not in known and first not in barred:
         sign = first
-    elif second not in known and second not in barred and by_sign[second][1] > EPS and by_sign[second][3] > EPS:
+    elif (
+        second not in known
+        and second not in barred
+        and by_sign[second][1] > EPS
+        and (eager or by_sign[second][3] > EPS)
+    ):
         sign = second
     elif first in barred:
         return barred[first]
@@ -168,6 +188,34 @@ def choose(
     if umax <= EPS:
         return "its full step never raises the target in the reachable range"
     return Choice(g, _round6(umax), by_sign[sign][3] > EPS)
+
+
+def _opened_now(analysis: Analysis, by_sign: dict) -> dict[float, float] | None:
+    """Each sign's marginal gain in the current state with its gates opened: the
+    attributes the gain reads but the target does not (a gear's engagement, a valve's
+    opening) set to whichever end of their range makes the gain largest. None when
+    no gate opened lets one sign help here and not the other (then the range decides)."""
+    library, box, env = analysis.library, analysis.box, analysis.env
+    core_reads = free_vars(analysis.target.core)
+    fns = {sign: compile_expr(g.marginal, library) for sign, (g, *_rest) in by_sign.items()}
+    gates = sorted(
+        v
+        for g, *_rest in by_sign.values()
+        for v in free_vars(g.marginal)
+        if v not in core_reads and v in box and box[v][0] < box[v][1]
+    )
+    gates = sorted(set(gates))
+    if not gates or len(gates) > 4:
+        return None
+    best: dict[float, float] | None = None
+    for ends in itertools.product(*(box[v] for v in gates)):
+        at = {**env, **dict(zip(gates, ends, strict=True))}
+        now = {sign: (_safe(fn, at) or 0.0) for sign, fn in fns.items()}
+        if best is None or max(now.values()) > max(best.values()):
+            best = now
+    if best is None or max(best.values()) <= EPS or abs(best[1.0] - best[-1.0]) <= EPS:
+        return None
+    return best
 
 
 def gain_now(analysis: Analysis, control: Control, sign: float) -> float | None:

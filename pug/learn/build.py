@@ -64,8 +64,10 @@ def build(
         ast.Bind(v_best, ast.Call("max", (gain, ast.Call("-", (ast.Var(v_full), now))))),
     )
     umax = ast.Num(choice.umax)
+    keep = kept_elements(target, retrieval, g.control)
     veracity = ast.Cond(
         (
+            *_one_entity_two_roles(keep, g.control),
             ast.CondClause(ast.Call("<=", (gain, ast.Num(0.0))), ast.Num(0.0)),
             ast.CondClause(ast.Call(">=", (best, umax)), ast.Num(1.0)),
             ast.CondClause(ast.Sym("t"), ast.Call("/", (best, umax))),
@@ -74,7 +76,6 @@ def build(
     used = set()
     for b in binds:
         used |= free_vars(b.expr)
-    keep = kept_elements(target, retrieval, g.control)
     target_id = target.concept.head.get("id")
     # the controlled entity joins the ids when the target does not name it: each of two
     # taps feeding one shower is then an intention of its own, judged by its own affordance
@@ -182,6 +183,21 @@ def _by_distance(own: list[ast.Pattern], extra: list[ast.Pattern]) -> list[ast.P
         return (rank.get(k, level), p.type, tuple(sorted(s.attr for s in p.slots)))
 
     return [extra[k] for k in sorted(range(len(extra)), key=key)]
+
+
+def _one_entity_two_roles(keep: list[ast.Pattern], control: Control) -> tuple[ast.CondClause, ...]:
+    """A first clause giving 0 where the controlled entity also fills another element
+    of its type (a slider that is both the middle and an end, S1 S1 S2): the gains
+    were derived with the control moving only its own role, and an entity bound twice
+    moves in both."""
+    others = [
+        ast.Call("=", (ast.Var(control.entity_var), ast.Var(v)))
+        for p in keep
+        if p.type == control.entity_type and (v := element_id(p)) is not None and v != control.entity_var
+    ]
+    if not others:
+        return ()
+    return (ast.CondClause(others[0] if len(others) == 1 else ast.Call("or", tuple(others)), ast.Num(0.0)),)
 
 
 def _links_within(p: ast.Pattern, ids: set[str | None]) -> bool:
