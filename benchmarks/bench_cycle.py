@@ -19,6 +19,7 @@ import gc
 import math
 import random
 import sys
+import time
 import timeit
 from pathlib import Path
 
@@ -106,6 +107,54 @@ def bench_cycles(kb, repeat: int) -> list[dict]:
         row["perceive"] = _best_us(world.perceive, number, repeat)
         row["beliefs"] = sum(1 for _ in state.all())
         rows.append(row)
+    return rows
+
+
+def bench_agent(kb, sizes=(1, 4, 10, 30, 100), cycles: int = 20) -> list[dict]:
+    """The whole Agent.step (perceive, infer, task and motion planning with mental
+    simulation, controls, act) on the same worlds, the goal robot-at O1: CPU time a
+    cycle over `cycles` cycles after the first, the states simulated in them, and the
+    cost of one simulated state (the time inside the simulator's rollouts over the
+    states they simulated)."""
+    from pug.agent import Agent
+    from pug.simulate import Simulator
+
+    goal = ast.Pattern("robot-at", (ast.Slot("id", ast.Tuple((ast.Sym("R1"), ast.Sym("O1")))),))
+    rows = []
+    for n in sizes:
+        world = world_with(n)
+        scenario = ast.Scenario("bench", "rover2d", world.scenario.entities, goals=(goal,))
+        agent = Agent(kb, scenario, world, max_cycles=cycles + 1)
+        agent.step()  # builds the code specialised to these entities
+        simulator = agent.motion.simulator
+        before = simulator.states_simulated
+        spent = [0.0]
+        rollout = Simulator.rollout
+
+        def timed(self, *args, rollout=rollout, spent=spent, **kwargs):
+            start = time.process_time()
+            try:
+                return rollout(self, *args, **kwargs)
+            finally:
+                spent[0] += time.process_time() - start
+
+        Simulator.rollout = timed
+        try:
+            start, k = time.process_time(), 0
+            while k < cycles and not agent.step().done:
+                k += 1
+            whole = time.process_time() - start
+        finally:
+            Simulator.rollout = rollout
+        states = simulator.states_simulated - before
+        rows.append(
+            {
+                "objects": n,
+                "cycle_ms": whole / max(k, 1) * 1e3,
+                "states": states / max(k, 1),
+                "state_us": spent[0] / states * 1e6 if states else float("nan"),
+            }
+        )
     return rows
 
 
@@ -205,6 +254,16 @@ def main(argv=None) -> int:
         f"  least-squares fit: {a:.1f} us + {b:.2f} us x objects, worst relative residual {worst_fit:.0%} "
         f"({'linear' if linear else 'NOT linear'})"
     )
+
+    arows = bench_agent(kb)
+    print("\nwhole Agent.step with motion planning (the robot among n - 1 obstacles), CPU")
+    print(f"{'objects':>7} {'ms/cycle':>9} {'states/cycle':>12} {'us/state':>9} {'us/state/object':>15}")
+    for r in arows:
+        print(
+            f"{r['objects']:>7} {r['cycle_ms']:>9.3f} {r['states']:>12.1f} {r['state_us']:>9.1f} "
+            f"{r['state_us'] / r['objects']:>15.2f}"
+        )
+    print("  (a cycle costs states/cycle x us/state: the search judges more sets among more obstacles)")
 
     erows = bench_exprs(kb, args.repeat)
     print("\ncompiled expressions vs the naive tree walk (us per evaluation)")
