@@ -10,6 +10,8 @@ the caller reruns the generic path, which reports the exact expression and bindi
 
 from __future__ import annotations
 
+import re
+
 from pug.expr import FunctionLibrary, _build, _Gen, float_typed
 from pug.syntax import ast
 
@@ -53,6 +55,7 @@ class JoinCompiler:
         self.depth = 1
         self.counter = 0
         self.first_only = False  # processes: stop at the first condition match (a `hit` flag)
+        self.idents: list[str] | None = None  # when a list: each concept block's ^id code
 
     # ------------------------------------------------------------ emit helpers
     def emit(self, line: str) -> None:
@@ -209,12 +212,18 @@ class JoinCompiler:
         conditions' conjunction), its head slots, kept when it beats an earlier one."""
         if concept.veracity is not None:
             code = self.expr(concept.veracity)
-            self.emit(f"own = {code if float_typed(concept.veracity) else f'_num({code})'}")
-            self.emit("own = 0.0 if own < 0.0 else (1.0 if own > 1.0 else own)")
-            self.emit("v = own" if not concept.conditions else f"v = own if own < {ver} else {ver}")
+            code = code if float_typed(concept.veracity) else f"_num({code})"
+            if concept.conditions:
+                self.emit(f"own = {code}")
+                self.emit("own = 0.0 if own < 0.0 else (1.0 if own > 1.0 else own)")
+                self.emit(f"v = own if own < {ver} else {ver}")
+            else:
+                self.emit(f"v = {code}")
+                self.emit("v = 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)")
         else:
             self.emit(f"v = {ver}")
         slots = []
+        ident = "None"
         for slot in concept.head.slots:
             if isinstance(slot.value, ast.Tuple):
                 code = self.id_code(slot.value, self.scope)
@@ -222,12 +231,16 @@ class JoinCompiler:
                 code = self.scope.names.get(slot.value.name, "None")
             else:
                 code = self.const(_constant(slot.value))
-            slots.append(f"{self.const(slot.attr)}: {code or 'None'}")
-        self.emit("slots = {" + ", ".join(slots) + "}")
-        self.emit(f"ident = slots[{self.const('id')}]" if concept.head.get("id") else "ident = None")
+            if slot.attr == "id":  # the last ^id is the one the slots dict keeps
+                ident = code or "None"
+            slots.append((self.const(slot.attr), slot.attr == "id", code or "None"))
+        self.emit(f"ident = {ident}")
+        if self.idents is not None:
+            self.idents.append(ident)
         self.emit(f"old = {table}.get(ident)")
         name = self.const(concept.name)
-        self.emit(f"if old is None or v > old.veracity: {table}[ident] = _Belief({name}, ident, slots, v)")
+        made = "{" + ", ".join(f"{k}: {'ident' if is_id else code}" for k, is_id, code in slots) + "}"
+        self.emit(f"if old is None or v > old.veracity: {table}[ident] = _Belief({name}, ident, {made}, v)")
 
     def changes(self, process: ast.Process) -> None:
         """A process match's increments, added into `out` keyed (id, attribute)."""
@@ -529,6 +542,36 @@ class LayerCompiler(JoinCompiler):
         return _build(source + "\n", {**self.gen.consts, **_RUNTIME, **consts}, name), source
 
 
+_ONCE = "    for _once in (0,):"
+_VER = re.compile(r"\bver\b")
+
+
+def _straighten(lines: list[str]) -> list[str]:
+    """Drop the one-pass loop around a structure's block when nothing in it leaves the
+    block early (no `continue` or `break` of its own: an unrolled block whose tests
+    were all decided at build time), and its `ver = 1.0` when nothing reads it."""
+    starts = [k for k, line in enumerate(lines) if line == _ONCE] + [len(lines)]
+    out = lines[: starts[0]]
+    for a, b in zip(starts, starts[1:], strict=False):
+        body = lines[a + 1 : b]
+        own = [line.rstrip() for line in body if line.startswith(" " * 8) and not line.startswith(" " * 9)]
+        if any(line.endswith((" continue", " break")) or line.strip() in ("continue", "break") for line in own):
+            out += lines[a:b]
+            continue
+        body = [line[4:] for line in body]
+        if "    ver = 1.0" in body and sum(1 for line in body if _VER.search(line)) == 1:
+            body.remove("    ver = 1.0")
+        out += body
+    return out
+
+
+_KEEP_BETTER = "if old is None or v > old.veracity: "
+
+
+def _first_write(line: str) -> str:
+    return line.replace(_KEEP_BETTER, "", 1) if line.lstrip().startswith(_KEEP_BETTER) else line
+
+
 class ConceptCode:
     """One concept compiled over one layout: `fn(P, T, D0 .., x0 ..)` adds its beliefs
     to table T, reading its conditions' tables D0 .. (`deps`, None when absent) and the
@@ -549,7 +592,15 @@ class ConceptCode:
                 deps.append(t)
         self.deps = tuple(deps)
         cc.tables = {concept.name: "T", **{d: f"D{k}" for k, d in enumerate(deps)}}
+        cc.idents = []
         cc.structure(concept, lambda ver: cc.head(concept, ver, "T"))
+        cc.lines = _straighten(cc.lines)
+        values = [cc.gen.consts.get(code, _MISS) for code in cc.idents]
+        loops = any(line.lstrip().startswith("for ") and line.strip() != _ONCE.strip() for line in cc.lines)
+        if not loops and _MISS not in values and len(set(values)) == len(values):
+            # each block yields at most one belief, with its own ^id known now: none
+            # can meet an earlier one
+            cc.lines = [_first_write(line) for line in cc.lines if line.strip() != "old = T.get(ident)"]
         self.reads = tuple(cc.reads)  # insertion order: x0, x1, ...
         self.mentioned = {t: frozenset(a) for t, a in cc.mentioned.items()}
         params = ", ".join(["P", "T", *(f"D{k}" for k in range(len(deps))), *cc.reads.values()])
@@ -618,9 +669,11 @@ class Layer:
                 utilities[motive] = compile_motive(motive, library, names)
             fns[fn] = utilities[motive]
             closing += [
-                f"G{k} = [(hb, {fn}(P, B, hb)) for hb in {table}.values() if hb.veracity > 0.0]",
-                f"for hb, u in G{k}:",
-                "    if u is not None: hb.utility += u",
+                # a motive reads veracities and slots, never utilities: add as it goes
+                f"for hb in {table}.values():",
+                "    if hb.veracity > 0.0:",
+                f"        u = {fn}(P, B, hb)",
+                "        if u is not None: hb.utility += u",
             ]
         closing.append("return B")
         self.infer, self.infer_source = jc.function("_infer", "P", opening, closing, {"_Belief": belief_cls, **fns})
