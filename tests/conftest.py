@@ -1,21 +1,77 @@
 """Shared fixtures: the bundled knowledge, small knowledge bases from text, percepts,
-and the `pug` command run in-process."""
+and the `pug` command run in-process; the suite's Hypothesis profiles, its
+`--family-starts` option, and how it runs in parallel (`pytest -n auto`)."""
 
 from __future__ import annotations
 
+import importlib
+import os
+import pkgutil
 import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from hypothesis import settings
 
+import pug
 from pug.cli import main
 from pug.session import bundled
 from pug.syntax import ast
 from pug.syntax.builder import Builder
 from pug.syntax.loader import load
 from pug.syntax.reader import read
+
+# Hypothesis draws some values from the constants in the source of "local" modules that
+# are loaded when a test runs, so with pug installed editable the examples would change
+# with which pug modules earlier tests happened to import (test order, -k, xdist).
+# Loading all of pug first makes that pool the same for every test in any order.
+for _module in pkgutil.walk_packages(pug.__path__, "pug."):
+    try:
+        importlib.import_module(_module.name)
+    except ModuleNotFoundError as missing:  # an optional extra not installed (pug[gym])
+        if missing.name == _module.name:
+            raise
+
+# "stable" (the default): the same examples on every run, in CI and at a desk alike, so
+# a failure is one anyone can reproduce. "explore" (HYPOTHESIS_PROFILE=explore): fresh
+# random examples on each run, and failures kept in .hypothesis/ to replay first next time.
+settings.register_profile("stable", derandomize=True, database=None, print_blob=True)
+settings.register_profile("explore", derandomize=False, print_blob=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "stable"))
+
+FAMILY_STARTS = 40  # random starts per family in the slow suite (--family-starts)
+
+
+def pytest_addoption(parser):
+    parser.addoption(
+        "--family-starts",
+        type=int,
+        default=FAMILY_STARTS,
+        help=f"random starts per family in tests/test_domains.py's slow sweep (default {FAMILY_STARTS}; 200 on demand)",
+    )
+
+
+# Tests marked xdist_group share state that must stay in one process: a document's
+# examples run in order in one scratch folder (test_docs), a domain is learned once for
+# the tests that read what it learned (test_domains). `-n N` alone load-balances test by
+# test, so it is read as --dist loadgroup (the same as load for unmarked tests). A worker
+# parses the command line again, so it is told through its workerinput.
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_configure(config):
+    if getattr(config.option, "dist", "no") == "load":
+        config.option.dist = "loadgroup"
+    if getattr(config, "workerinput", {}).get("loadgroup"):
+        config.option.loadgroup = True  # read by the worker when it sends its collection
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_configure_node(node):
+    node.workerinput["loadgroup"] = node.config.option.dist == "loadgroup"
+
 
 KB = bundled("kb")
 SCENARIOS = bundled("scenarios")

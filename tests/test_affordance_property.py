@@ -241,11 +241,9 @@ def _marks(name: str) -> list:
 def _property(d: Learned, examples: int = 100, judged: list | None = None):
     """The hypothesis test over d; `judged` collects how many checks each example made."""
 
-    @settings(
+    @settings(  # examples pinned by the suite's profile (tests/conftest.py)
         max_examples=examples,
-        derandomize=True,
         deadline=None,
-        database=None,
         suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
     )
     @given(begin=st.integers(0, len(d.starts) - 1), walk=walks(len(d.controls)))

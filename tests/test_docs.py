@@ -77,6 +77,7 @@ def _marks(e: Example) -> list:
         marks.append(pytest.mark.skip(reason=e.directives["skip"] or "marked skip in the docs"))
     if "fast" not in e.directives:
         marks.append(pytest.mark.slow)
+    marks.append(pytest.mark.xdist_group(e.id.split(":")[0]))  # one scratch folder, in order, under xdist
     return marks
 
 

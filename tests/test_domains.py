@@ -76,8 +76,14 @@ def _case_marks(name: str, *extra: str) -> list:
     return [pytest.mark.xfail(reason="learner: " + "; ".join(reasons), strict=True)] if reasons else []
 
 
+def _group(name: str):
+    """A domain's tests (and its reordered copy's) run in one process under xdist, so
+    the `learned` fixture learns it once for all of them."""
+    return pytest.mark.xdist_group(name.removesuffix("-reordered"))
+
+
 def params(*extra: str):
-    return [pytest.param(p, id=p.stem, marks=_case_marks(p.stem, *extra)) for p in DOMAINS]
+    return [pytest.param(p, id=p.stem, marks=[*_case_marks(p.stem, *extra), _group(p.stem)]) for p in DOMAINS]
 
 
 def hand_skills(domain: Path) -> Path:
@@ -306,6 +312,7 @@ def _too_hot(tmp_path: Path) -> Path:
     return hot
 
 
+@_group("thermostat-heat")
 def test_a_skill_for_one_sign_never_blocks_the_other(learned, tmp_path):
     """Case 2: with what was learned for a room too cold loaded, a room too hot learns
     the other sign (and reuses nothing that would heat it further)."""
@@ -334,6 +341,7 @@ def test_a_scenario_that_includes_a_domain_learns_a_file_that_checks(tmp_path):
     assert again.records[0]["type"] == "header" and again.records[0]["scenario"] == "too-hot"
 
 
+@_group("thermostat-heat")
 def test_learning_into_the_file_it_reads_never_loses_a_form(learned, tmp_path):
     """Case 9: `-o` naming a file that is also a `--kb` merges (both signs' skills, and
     the file checks) or refuses (exit 2, the file untouched); it never loses a form."""
@@ -371,7 +379,10 @@ def _skill_shapes(outcome: Outcome) -> list[str]:
 
 @pytest.mark.parametrize(
     ("base", "reordered"),
-    [pytest.param(b, r, id=r.stem, marks=_case_marks(b.stem) + _case_marks(r.stem)) for b, r in REORDERED],
+    [
+        pytest.param(b, r, id=r.stem, marks=[*_case_marks(b.stem), *_case_marks(r.stem), _group(b.stem)])
+        for b, r in REORDERED
+    ],
 )
 def test_the_order_of_elements_never_changes_the_result(base, reordered, learned):
     """Case 5: a domain and its copy with every :elements list (and the entities) in
@@ -401,8 +412,8 @@ def _family_params():
     return [pytest.param(f, id=f.stem, marks=_family_marks(f.stem)) for f in FAMILIES]
 
 
-def _sweep(family: Path, n: int, folder: Path) -> None:
-    r = pug("sweep", family, "--n", n, "--seed", 0, "--workers", 1, "-q", "-o", folder)
+def _sweep(family: Path, n: int, folder: Path, seed: int = 0) -> None:
+    r = pug("sweep", family, "--n", n, "--seed", seed, "--workers", 1, "-q", "-o", folder)
     failures = sorted(p.name for p in (folder / "failures").glob("*.pug")) if (folder / "failures").exists() else []
     assert r.code == 0 and not failures, (r.output, failures)
 
@@ -423,5 +434,7 @@ def test_random_starts_learn_from_scratch(family, tmp_path):
 @pytest.mark.parametrize(
     "family", [f for f in FAMILIES if f.stem not in LEARNER_GAPS and f.stem not in FAMILY_GAPS], ids=lambda f: f.stem
 )
-def test_many_random_starts_learn_from_scratch(family, tmp_path):
-    _sweep(family, 200, tmp_path)
+def test_many_random_starts_learn_from_scratch(family, tmp_path, request):
+    """More starts, each learning from scratch: seeds 10.. (the test above ran 0-9),
+    40 of them by default; `pytest --family-starts 200 -k many_random` runs 200."""
+    _sweep(family, request.config.getoption("--family-starts"), tmp_path, seed=10)

@@ -24,6 +24,7 @@ from conftest import ROVER_SKILLS, SCENARIOS
 from pug.trace import read_records
 
 FIGURES = os.environ.get("PUG_FIGURES")
+pytestmark = pytest.mark.xdist_group("view")  # one browser and one set of pages under xdist
 
 
 @pytest.fixture(scope="module")
