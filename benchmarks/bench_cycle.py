@@ -74,7 +74,9 @@ def _best_us(fn, number: int, repeat: int) -> float:
     for _ in range(number):
         fn()
     gc.collect()
-    times = timeit.repeat(fn, number=number, repeat=repeat)
+    # CPU time of this process: wall time on the shared machine jumps by 10x when a
+    # neighbour takes the core (the 6.4 ms "superlinear" reading at 100 objects)
+    times = timeit.repeat(fn, number=number, repeat=repeat, timer=time.process_time)
     return min(times) / number * 1e6
 
 
