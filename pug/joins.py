@@ -553,19 +553,23 @@ def _straighten(lines: list[str]) -> list[str]:
     starts = [k for k, line in enumerate(lines) if line == _ONCE] + [len(lines)]
     out = lines[: starts[0]]
     for a, b in zip(starts, starts[1:], strict=False):
+        end = next((k for k in range(a + 1, b) if not lines[k].startswith(" " * 8)), b)
+        tail, b = lines[end:b], end  # lines after the block at its own depth stay as they are
         body = lines[a + 1 : b]
         own = [line.rstrip() for line in body if line.startswith(" " * 8) and not line.startswith(" " * 9)]
         if any(line.endswith((" continue", " break")) or line.strip() in ("continue", "break") for line in own):
-            out += lines[a:b]
+            out += lines[a:b] + tail
             continue
         body = [line[4:] for line in body]
         if "    ver = 1.0" in body and sum(1 for line in body if _VER.search(line)) == 1:
             body.remove("    ver = 1.0")
-        out += body
+        out += body + tail
     return out
 
 
 _KEEP_BETTER = "if old is None or v > old.veracity: "
+_INCREMENT = re.compile(r"^(\s*)out\[(_k\d+)\] = out\.get\(\2, 0\.0\) \+ (.*)$")
+_OUT = re.compile(r"\bout\b")
 
 
 def _first_write(line: str) -> str:
@@ -719,6 +723,25 @@ def _advance(library, names, percepts, dynamic, processes, control_attrs):
         ac.structure(process, lambda _ver, p=process: _process_body(ac, p))
     if ac.unknown:
         return None
+    ac.lines = _straighten(ac.lines)
+    sums: dict[tuple, str] = {}  # key -> the local summing its increments
+    if not any(line.lstrip().startswith("for ") for line in ac.lines):
+        # straight code: each increment line runs once, in order, so its key's sum can
+        # be a local, 0.0 + d1 + d2 ... exactly as out.get(k, 0.0) + d adds them
+        lines = []
+        for line in ac.lines:
+            m = _INCREMENT.match(line)
+            if m is not None and m.group(2) in ac.key_names:
+                key = ac.key_names[m.group(2)]
+                first = key not in sums
+                local = sums.setdefault(key, f"s{len(sums)}")
+                line = f"{m.group(1)}{local} = {'0.0' if first else local} + {m.group(3)}"
+            lines.append(line)
+        lines = [line for line in lines if line.strip() != "out = {}"]
+        if any(_OUT.search(line) for line in lines):
+            sums = {}  # some increment still goes through out: keep them all there
+        else:
+            ac.lines = lines
     # the next rows: each attribute an increment may change, from the controlled rows
     rows_code = []
     for t_index, (etype, rows) in enumerate(percepts.items()):
@@ -733,7 +756,9 @@ def _advance(library, names, percepts, dynamic, processes, control_attrs):
                 if not controlled and key not in ac.keys:
                     continue
                 base = ac.read(etype, j, attr) if controlled else f"{r}[{ac.const(attr)}]"
-                if key in ac.keys:
+                if key in sums:
+                    base = f"{base} + {sums[key]}"
+                elif key in ac.keys:
                     d = ac.fresh("d")
                     ac.emit(f"{d} = out.get({ac.const(key)})")
                     base = f"({base} if {d} is None else {base} + {d})"
@@ -757,15 +782,18 @@ class _AdvanceCompiler(LayerCompiler):
     def __init__(self, *args) -> None:
         super().__init__(*args)
         self.keys: set[tuple] = set()
+        self.key_names: dict[str, tuple] = {}  # the constant naming a key -> the key
         self.unknown = False
 
     def key_code(self, value, ident: str, attr: str) -> str:
         known, v = self.known_value(value, self.scope)
+        code = super().key_code(value, ident, attr)
         if known:
             self.keys.add((v, attr))
+            self.key_names[code] = (v, attr)
         else:
             self.unknown = True
-        return super().key_code(value, ident, attr)
+        return code
 
     def structure(self, form, body) -> None:
         try:
