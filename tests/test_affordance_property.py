@@ -60,6 +60,11 @@ TINY = 1e-6  # an affordance this small cannot promise a rise that rounding woul
 
 # domains the learner solves whose learned skills break the promise
 PROPERTY_GAPS: dict[str, str] = {
+    "spring": "an equilibrium against drift: where the executed hold step and the spring cancel, the "
+    "affordance's gain is float noise (docs/learning.md section 7)",
+    "jerk": "a chain three deep learned by lookahead (no rest point): its affordance promises the "
+    "position's progress two steps on, and one step of the thruster moves only the acceleration "
+    "(docs/learning.md section 7)",
     "fuse": "the process world applies a process whose :conditions match whatever their veracity (a breaker "
     "closed 0.05, veracity 0, still lets the kiln heat); the learned affordance weighs the condition by its "
     "veracity, so it is 0 where the executed step helps (docs/learning.md section 7)",

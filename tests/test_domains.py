@@ -30,7 +30,11 @@ DOMAINS = sorted(HERE.glob("*.pug"))
 NAMES = [p.stem for p in DOMAINS]
 
 # domain -> what the learner on main lacks for it (the case of issue 9)
-LEARNER_GAPS: dict[str, str] = {}
+LEARNER_GAPS: dict[str, str] = {
+    "hover": "case 7, a chain three deep to a set-point (control -> acceleration -> speed -> height): the "
+    "rest-point projection brakes one rate that a control drives, not a rate that drift drives from "
+    "another (docs/learning.md section 7)",
+}
 
 
 # controls a correct run never sets, because they cannot help the goal: the heater

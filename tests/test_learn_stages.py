@@ -463,17 +463,19 @@ def test_a_one_file_domain_is_included_so_the_learned_file_checks_alone(tmp_path
 # ---------------------------------------------------------------- unseen shapes (probe)
 
 
-def test_a_gate_behind_a_gate_still_reaches_its_stop(tmp_path):
-    """case 1, two levels: the valve opens only as far as a latch is released, and the
-    latch is shut now; cranking still stops the opening at 1, whatever the latch, so
-    the pump's range keeps the open valve and the pump is learned (affordance 0 now)."""
+@pytest.mark.parametrize(("gate", "shut"), [("?r", 0.0), ("(- 1.0 ?r)", 1.0)])
+def test_a_gate_behind_a_gate_still_reaches_its_stop(tmp_path, gate, shut):
+    """case 1, two levels: the valve opens only as far as a latch is released (or, as
+    a change of variables, as far as a lock is not engaged), and that inner gate is
+    shut now; cranking still stops the opening at 1 whatever it, so the pump's range
+    keeps the open valve and the pump is learned (affordance 0 now)."""
     kb = kb_of(
         tmp_path,
         SPRINKLER.replace(
             "(valve ^id ?v ^crank ?k ^opening ?o))", "(valve ^id ?v ^crank ?k ^opening ?o ^released ?r))"
-        ).replace("(* 0.2 ?k (- 1.0 ?o))", "(* 0.2 ?k ?r (- 1.0 ?o))"),
+        ).replace("(* 0.2 ?k (- 1.0 ?o))", f"(* 0.2 ?k {gate} (- 1.0 ?o))"),
     )
-    state = {**SPRINKLER_STATE, "valve": [{"id": "V1", "opening": 0.0, "crank": 0.0, "released": 0.0}]}
+    state = {**SPRINKLER_STATE, "valve": [{"id": "V1", "opening": 0.0, "crank": 0.0, "released": shut}]}
     target, retrieval, env = pipeline(kb, Goal("lawn-wet", "G1"), state)
     analysis = prepare(kb, target, retrieval, env)
     [opening] = [p.get("opening").name for p in retrieval.elements if p.type == "valve"]

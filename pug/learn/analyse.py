@@ -372,16 +372,18 @@ def _common_root(expr: ast.Expr, var: str | None, library: FunctionLibrary) -> f
     """Where expr, linear in var, crosses 0 whatever the other variables it reads: a
     hatch that swings open as far as its latch is released, ``(* 0.25 ?r (- 1 ?o))``,
     stops at 1 for every ?r > 0 (a gate behind a gate). The others are tried at a few
-    values; a root that moves with them is no landmark."""
+    values, skipping those where the increment vanishes altogether (a lock's
+    ``(- 1 ?e)`` at ?e = 1); a root that moves with them is no landmark."""
     others = sorted(free_vars(expr) - {var})
     if var is None or var not in free_vars(expr):
         return None
+    if not others:
+        return _linear_root(expr, var, library)
     found = set()
-    for x in (1.0, 0.5, 2.0):
+    for x in (1.0, 0.5, 2.0, -1.0):
         root = _linear_root(algebra.substitute(expr, {o: ast.Num(x) for o in others}), var, library)
-        if root is None:
-            return None
-        found.add(round(root, 9))
+        if root is not None:
+            found.add(round(root, 9))
     return found.pop() if len(found) == 1 else None
 
 
