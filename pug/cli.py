@@ -289,10 +289,10 @@ def sweep(family, count, seed, workers, scheduler, output, kb_paths, no_learn, m
             )
         if stats["causes"]:
             table.add_row("failures by cause", "; ".join(f"{k}: {n}" for k, n in stats["causes"].items()))
-        table.add_row("cpu seconds", f"{stats['wall_s']:.1f}")
+        table.add_row("cpu seconds (instances' wall seconds)", f"{stats['cpu_s']:.1f} ({stats['wall_s']:.1f})")
         table.add_row(
-            "slowest instance",
-            f"seed {stats['slowest']}: {stats['slowest_wall_s']:.1f} s (median {stats['median_wall_s']:.2f} s)",
+            "slowest instance (cpu)",
+            f"seed {stats['slowest']}: {stats['slowest_cpu_s']:.1f} s (median {stats['median_cpu_s']:.2f} s)",
         )
         if output:
             table.add_row("results", str(Path(output) / "results.csv"))

@@ -38,6 +38,7 @@ COLUMNS = (
     "learned_concepts",
     "min_clearance",
     "wall_s",
+    "cpu_s",
 )
 
 
@@ -82,7 +83,7 @@ def run_instance(spec: Spec, index: int) -> dict:
 
     kb0, family, sampler, _files = _load(spec)
     seed = spec.seed + index
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     scenario = sampler.instance(seed)
     kb = kb0.fork()
     world = WORLDS[scenario.world](scenario, kb)
@@ -103,6 +104,9 @@ def run_instance(spec: Spec, index: int) -> dict:
         "learned_concepts": len(result.learned_concepts),
         "min_clearance": None if clearance.gap == math.inf else round(clearance.gap, 6),
         "wall_s": round(time.perf_counter() - start, 3),
+        # a worker runs one instance at a time, so its process time is the instance's
+        # CPU: unlike wall time it does not grow when neighbours share the cores
+        "cpu_s": round(time.process_time() - start_cpu, 3),
     }
 
 
@@ -210,7 +214,7 @@ def summary(rows: list[dict]) -> dict:
     n = len(rows)
     achieved = sum(r["achieved"] for r in rows)
     gaps = sorted(r["min_clearance"] for r in rows if r["min_clearance"] is not None)
-    walls = sorted(r["wall_s"] for r in rows)
+    cpus = sorted(r["cpu_s"] for r in rows)
     return {
         "instances": n,
         "achieved": achieved,
@@ -220,6 +224,7 @@ def summary(rows: list[dict]) -> dict:
         "mean_cycles": sum(r["cycles"] for r in rows) / n if n else 0.0,
         "mean_learned_skills": sum(r["learned_skills"] for r in rows) / n if n else 0.0,
         "wall_s": sum(r["wall_s"] for r in rows),
+        "cpu_s": sum(cpus),
         # the closest approach to an obstacle over each instance's run, across instances
         "clearance": {
             "instances": len(gaps),
@@ -229,9 +234,9 @@ def summary(rows: list[dict]) -> dict:
             "at_least_margin": sum(g >= MARGIN for g in gaps),
         },
         "causes": dict(sorted(Counter(c for r in rows if (c := cause(r))).items(), key=lambda kv: (-kv[1], kv[0]))),
-        "median_wall_s": _quantile(walls, 0.5) if walls else 0.0,
-        "slowest": max(rows, key=lambda r: r["wall_s"])["seed"] if rows else None,
-        "slowest_wall_s": walls[-1] if walls else 0.0,
+        "median_cpu_s": _quantile(cpus, 0.5) if cpus else 0.0,
+        "slowest": max(rows, key=lambda r: r["cpu_s"])["seed"] if rows else None,
+        "slowest_cpu_s": cpus[-1] if cpus else 0.0,
     }
 
 

@@ -61,7 +61,7 @@ def test_chunks_cover_every_instance_once():
 
 
 def _without_wall(rows):
-    return [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]
+    return [{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s")} for r in rows]
 
 
 def test_parallel_sweep_gives_the_serial_results():
@@ -107,7 +107,7 @@ def test_sweep_command_writes_results_and_replayable_failures(tmp_path):
     assert [row["seed"] for row in rows] == [0, 1, 2]
     with open(out / "results.csv") as fh:
         header = next(csv.reader(fh))
-    for column in ("seed", "achieved", "cycles", "collisions", "fuel", "learned_skills", "wall_s"):
+    for column in ("seed", "achieved", "cycles", "collisions", "fuel", "learned_skills", "wall_s", "cpu_s"):
         assert column in header
     failures = sorted((out / "failures").glob("*.pug"))
     assert [f.name for f in failures] == ["approach-0.pug", "approach-1.pug", "approach-2.pug"]
@@ -200,7 +200,8 @@ def test_sweep_summary_reports_the_clearance_distribution_and_the_slowest_instan
             "collisions": 0,
             "cycles": 10,
             "learned_skills": 1,
-            "wall_s": w,
+            "wall_s": 10 * w,
+            "cpu_s": w,
             "seed": s,
             "min_clearance": g,
         }
@@ -208,7 +209,8 @@ def test_sweep_summary_reports_the_clearance_distribution_and_the_slowest_instan
     ]
     stats = summary(rows)
     assert stats["clearance"] == {"instances": 3, "min": 0.01, "p01": 0.01, "median": 0.07, "at_least_margin": 2}
-    assert stats["slowest"] == 1 and stats["slowest_wall_s"] == 3.0 and stats["median_wall_s"] == 1.5
+    assert stats["slowest"] == 1 and stats["slowest_cpu_s"] == 3.0 and stats["median_cpu_s"] == 1.5
+    assert stats["cpu_s"] == 7.5 and stats["wall_s"] == 75.0
 
 
 def test_sweep_summary_counts_failures_by_cause():
@@ -222,6 +224,7 @@ def test_sweep_summary_counts_failures_by_cause():
             "cycles": 5,
             "learned_skills": 1,
             "wall_s": 1.0,
+            "cpu_s": 1.0,
             "seed": 0,
             "min_clearance": 0.1,
         }
