@@ -19,7 +19,8 @@ safe they run as they are; otherwise the last motion plan is kept as long as its
 simulation predicts no harm, and the search runs again only when it does. When
 HOPELESS_AFTER searches in a row find no harmless plan that moves, the search backs
 off: the last one's best plan runs for 1, 2, 4 ... up to MAX_SKIP cycles before the
-next search (hopeless instances would otherwise search every cycle to the limit).
+next search (hopeless instances would otherwise search every cycle to the limit), but
+never once it is predicted to make contact.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ MAX_STEPS = 4
 HOPELESS_AFTER = 8  # failed searches in a row (no harmless, moving plan) before backing off
 MAX_SKIP = 16  # at most this many cycles between searches while they keep failing
 STALL = 1e-4  # goal veracity gained over a horizon below which a plan goes nowhere
+CONTACT = 0.5  # a predicted harm this true is a contact; below it, a near miss
 PROGRESS_WEIGHT = 1.0  # weight of the goals' final veracity in a trajectory's value
 
 
@@ -160,9 +162,12 @@ class MotionPlanner:
             self.committed, self._failed, self._skip = base, 0, 0
             return base
         if self._skip > 0 and base == self._failed_base and self.committed:
-            # hopeless for now: every recent search failed; keep its best, search later
-            self._skip -= 1
-            return self.committed
+            # hopeless for now: every recent search failed; keep its best and search
+            # later, unless that plan is now predicted to make contact (a rollout the
+            # simulator mostly reuses while the world follows its prediction)
+            if not self._contact(self.simulator.rollout(state, self.committed, goals, self.threshold)):
+                self._skip -= 1
+                return self.committed
         self.committed = self.search(trees, state, base, trajectory, goals)
         self._failed = 0 if self._clean else self._failed + 1
         self._failed_base = base
@@ -253,6 +258,11 @@ class MotionPlanner:
         now = sum(g.veracity(state) for g in goals)
         return sum(g.veracity(trajectory.states[-1]) for g in goals) <= now + STALL
 
+    @staticmethod
+    def _contact(trajectory: Trajectory) -> bool:
+        """Whether some harm it predicts is at least half true (a contact, not a near miss)."""
+        return any(b.veracity >= CONTACT for _s, b in trajectory.negatives)
+
     def _unstall(self, chosen, seen, state, goals) -> list[Intention]:
         """A plan that goes nowhere is a failure too. When the best plan stalls, take the
         best one that progresses while every harm it predicts stays less than half true
@@ -260,11 +270,7 @@ class MotionPlanner:
         by_set = {tuple(c): t for _v, c, t in seen}
         if tuple(chosen) in by_set and not self._stalls(by_set[tuple(chosen)], state, goals):
             return chosen
-        moving = [
-            (v, c)
-            for v, c, t in seen
-            if not self._stalls(t, state, goals) and all(b.veracity < 0.5 for _s, b in t.negatives)
-        ]
+        moving = [(v, c) for v, c, t in seen if not self._stalls(t, state, goals) and not self._contact(t)]
         return max(moving, key=lambda vc: vc[0])[1] if moving else chosen
 
     def _with_group(self, current, group, roots, support) -> list[tuple[list[Intention], tuple]]:

@@ -189,3 +189,33 @@ def test_a_danger_first_predicted_ahead_is_prepared_for_before_it_is_near(tmp_pa
                 if o.get("type") == "obstacle"
             )
     assert gaps[min(margin)] > 0.1  # learned before the margin was entered
+
+
+def test_backing_off_never_keeps_a_plan_predicted_to_make_contact():
+    """While searches keep failing the planner keeps the last one's best plan for a few
+    cycles without searching, but not once that plan is predicted to hit something:
+    then it searches again (obstacles seed 966 once kept such a plan into B4)."""
+    from pug.session import make_session
+
+    session = make_session(bundled("scenarios/avoid-obstacles.pug"), [bundled("kb/rover-skills.pug")], learn=False)
+    agent = session.agent
+    planner = agent.motion
+    while not planner.maintenance:  # up to the first search: the task plan is predicted to collide
+        agent.step()
+    state = agent.inference.infer(agent.world.perceive())
+    trees = agent.task.plan(agent.goals, state, agent.threshold)
+    base = list(dict.fromkeys(i for t in trees for i in t.executing()))
+    assert planner._contact(planner.simulator.rollout(state, base, agent.goals, agent.threshold))
+    searched = []
+    search = planner.search
+    planner.search = lambda *args: searched.append(1) or search(*args)
+    planner._still_valid = lambda *args: []
+    planner._skip, planner._failed_base = 4, base
+    planner.committed = base  # backing off with a plan that drives into O1
+    planner.plan(trees, state)
+    assert searched == [1]
+    safe = planner.committed
+    assert not planner._contact(planner.simulator.rollout(state, safe, agent.goals, agent.threshold))
+    planner._skip, planner._failed_base = 4, base
+    planner.plan(trees, state)  # a plan at worst a near miss is kept while backing off
+    assert searched == [1] and planner.committed == safe
