@@ -531,3 +531,20 @@ def test_a_process_condition_keeps_the_link_to_its_entity(tmp_path):
     [heater] = [p for p in concept.elements if p.type == "heater"]
     [cond] = concept.conditions
     assert heater.get("mains") == cond.get("id")
+
+
+def test_a_stop_is_common_only_when_no_other_attribute_moves_it():
+    from pug.learn.analyse import _common_root
+    from pug.syntax import ast
+
+    def call(op, *args):
+        return ast.Call(op, args)
+
+    o, r, a, b, x = (ast.Var(n) for n in "orabx")
+    library = FunctionLibrary({})
+    # a hatch swings open as far as its latch is released: it stops at 1 whatever ?r
+    hatch = call("*", ast.Num(0.25), r, call("-", ast.Num(1.0), o))
+    assert _common_root(hatch, "o", library) == 1.0
+    # the root ?a / ?b moves with both (it is 1 only where they are equal)
+    ratio = call("*", b, call("-", a, call("*", b, x)))
+    assert _common_root(ratio, "x", library) is None

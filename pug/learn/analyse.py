@@ -381,7 +381,10 @@ def _common_root(expr: ast.Expr, var: str | None, library: FunctionLibrary) -> f
         return _linear_root(expr, var, library)
     found = set()
     for x in (1.0, 0.5, 2.0, -1.0):
-        root = _linear_root(algebra.substitute(expr, {o: ast.Num(x) for o in others}), var, library)
+        # each other variable its own value: set all alike, a root such as ?a / ?b
+        # would read as the same (1) every time
+        at = {o: ast.Num(x * (1.0 + 0.31 * k) + 0.17 * k) for k, o in enumerate(others)}
+        root = _linear_root(algebra.substitute(expr, at), var, library)
         if root is not None:
             found.add(round(root, 9))
     return found.pop() if len(found) == 1 else None
