@@ -265,11 +265,11 @@ def bind_all(binds, env: dict) -> dict:
     return env
 
 
-def _number(value: object, expr: ast.Expr) -> float:
+def _number(value: object, expr: ast.Expr, what: str = "veracity") -> float:
     if isinstance(value, bool):
         return 1.0 if value else 0.0
     if not isinstance(value, (int, float)):
-        raise PugError(expr.span, f"veracity must be a number, got {value!r}")
+        raise PugError(expr.span, f"{what} must be a number, got {value!r}")
     return float(value)
 
 
@@ -299,7 +299,7 @@ class CMotive:
             for env1 in match_elements(self.elements, state.percepts, env):
                 for env2, v in match_conditions(self.conditions, state, env1):
                     env3 = bind_all(self.binds, env2)
-                    value = _number(self.function(env3), self.motive.function)
+                    value = _number(self.function(env3), self.motive.function, "a motive's utility")
                     yield belief, value * belief.veracity * v
                     break
                 else:

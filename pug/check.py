@@ -278,6 +278,16 @@ class Checker:
             elif isinstance(e, ast.Call):
                 self.call(e)
 
+    def numeric(self, expr: ast.Expr, where: str) -> None:
+        """A value that must come out a number (a :veracity, a motive's :function) is
+        not a string or a list, nor is any result a cond clause can give."""
+        if isinstance(expr, ast.Cond):
+            for clause in expr.clauses:
+                self.numeric(clause.value, where)
+        elif isinstance(expr, (ast.Str, ast.Tuple)):
+            shown = "a string" if isinstance(expr, ast.Str) else "a list"
+            self.error(expr.span, f"{where} is {shown}: it must be a numeric expression")
+
     def unbound(self, var: ast.Var, bound: set[str], where: str) -> None:
         if var.name in self._unbound_seen:
             return
@@ -429,6 +439,7 @@ class Checker:
         self.binds(c.binds, bound)
         if c.veracity is not None:
             self.expr(c.veracity, bound, ":veracity")
+            self.numeric(c.veracity, ":veracity")
         for slot in c.head.slots:
             self.value(slot.value, bound, "the concept's head")
         if c.name in self.declared_types:
@@ -518,6 +529,7 @@ class Checker:
         self.binds(m.binds, bound)
         if m.function is not None:
             self.expr(m.function, bound, ":function")
+            self.numeric(m.function, "a motive's :function")
 
     def known_world(self, form: ast.Scenario | ast.Family) -> WorldInfo | None:
         world = WORLDS.get(form.world)

@@ -161,7 +161,8 @@ def learn(scenario, output, force, kb_paths, trace_path, plot_path, no_learn, ma
     if output:
         write_learned(session, Path(output), force=force)
         skills, concepts = len(result.learned_skills), len(result.learned_concepts)
-        click.echo(f"wrote {_count(skills, 'skill')} and {_count(concepts, 'concept')} to {output}")
+        if not quiet:
+            click.echo(f"wrote {_count(skills, 'skill')} and {_count(concepts, 'concept')} to {output}")
     else:
         click.echo(learned_source(session, None), nl=False)
     sys.exit(EXIT_OK if result.achieved else EXIT_NOT_ACHIEVED)
@@ -258,6 +259,11 @@ def sweep(family, count, seed, workers, scheduler, output, kb_paths, no_learn, m
 
     from pug import sweep as sweeping
 
+    if output:  # before the run, not after every instance has run
+        try:
+            Path(output).mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise PugError(None, f"cannot write results to {output}: {e.strerror}") from None
     spec = sweeping.Spec(str(family), tuple(kb_paths), seed, not no_learn, max_cycles)
     workers = workers or os.cpu_count() or 1
     console = Console(highlight=False)

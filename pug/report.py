@@ -157,6 +157,15 @@ class Reporter:
         self.console.print(summary_table(session, result))
 
 
+def _beside(v: float, threshold: float | None) -> str:
+    """v to 3 places, or as many more as it takes to read on the right side of the
+    threshold (0.7999 short of 0.8 must not print as 0.800)."""
+    places = 3
+    while threshold is not None and places < 12 and (float(f"{v:.{places}f}") >= threshold) != (v >= threshold):
+        places += 1
+    return f"{v:.{places}f}"
+
+
 def summary_table(session, result) -> Table:
     """Goals with their final veracities beside the threshold, then cycles, fuel,
     collisions (in worlds that have them), intentions, learning."""
@@ -173,7 +182,9 @@ def summary_table(session, result) -> Table:
     for text, v in result.goals:
         ok = threshold is not None and v >= threshold
         against = f" {'≥' if ok else '<'} {threshold:g}" if threshold is not None else ""
-        table.add_row("goal", text, Text(f"{v:.3f}{against} {'✓' if ok else '✗'}", style="green" if ok else "red"))
+        table.add_row(
+            "goal", text, Text(f"{_beside(v, threshold)}{against} {'✓' if ok else '✗'}", style="green" if ok else "red")
+        )
     table.add_section()
     limit = getattr(agent, "max_cycles", None)
     table.add_row("cycles", str(result.cycles), f"of {limit}" if limit else "")

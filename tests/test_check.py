@@ -479,3 +479,15 @@ def test_family_entities_are_held_to_their_world(check):
         "object B has no ^y: an object in rover2d needs ^id, ^type, ^x and ^y",
         "object B: ^type must be target or obstacle, not 'obstcle' (did you mean 'obstacle'?)",
     ]
+
+
+def test_a_veracity_or_motive_function_that_is_a_string_is_an_error(check):
+    found = check(
+        """
+        (concept (hot ^id ?k) :elements ((kiln ^id ?k ^t ?t))
+          :veracity (cond ((> ?t 5.0) 1.0) (t "cold")))
+        (motive (hot ^id ?k) :function "hot" :type achievement)
+        """
+    )
+    assert (3, 39, ":veracity is a string: it must be a numeric expression") in found
+    assert (4, 32, "a motive's :function is a string: it must be a numeric expression") in found

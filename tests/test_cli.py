@@ -151,3 +151,24 @@ def test_run_rejects_what_check_rejects_before_running(pug_cli, tmp_path):
 
 def test_main_is_the_click_group():
     assert "list" in main.commands
+
+
+def test_a_sweep_output_that_cannot_be_a_folder_fails_before_any_instance_runs(pug_cli, tmp_path):
+    afile = tmp_path / "afile"
+    afile.write_text("not a folder\n")
+    ran = pug_cli("sweep", "approach", "--n", "1", "--workers", "1", "-q", "-o", afile / "x")
+    assert ran.code == 2
+    assert ran.stderr.startswith(f"pug: error: cannot write results to {afile / 'x'}"), ran.stderr
+    assert len(ran.stderr.strip().splitlines()) == 1, ran.stderr
+
+
+def test_learn_quiet_prints_nothing(pug_cli, tmp_path):
+    ran = pug_cli("learn", "approach", "-q", "-o", tmp_path / "l.pug")
+    assert ran.code == 0 and ran.stdout == "" and (tmp_path / "l.pug").exists()
+
+
+def test_a_goal_just_short_of_the_threshold_does_not_print_as_reaching_it():
+    from pug.report import _beside
+
+    assert _beside(0.79996, 0.8) == "0.79996"
+    assert _beside(0.8, 0.8) == "0.800" and _beside(0.8704, 0.9) == "0.870"
