@@ -20,7 +20,10 @@ control, a gate on that gain taken open as far as the knowledge lets it): under
 §3.1 the braking weakens in proportion to the remaining error, and a
 constant deceleration reaches the same stopping point as one proportional to the
 distance left when it is half the initial one (v^2 = 2 (c e / 2) e = c e^2). The
-projection ignores the rate's own drift (friction helps braking). The core at the rest
+projection ignores the rate's own drift (friction helps braking). A level whose increment
+reads the level itself linearly, with slope -1 <= s < 0 (a bulb's brightness following
+its dimmer), needs no braking: held at any rate it comes to rest where its increment
+vanishes, L_rest = L + g'/(-s), the rates as they are. The core at the rest
 point becomes the function ``*T-rest``; the analysis then runs on it as on any core, so
 an affordance > 0 promises that one executed step raises the target at its rest point
 (docs/semantics.md, §4 "Chains"). Pure: returns a new `Target` and its retrieval.
@@ -86,6 +89,14 @@ def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: s
     at_rest: dict[str, ast.Expr] = {}  # rate -> its value at rest
     strength: list[ast.Expr] = []
     gates = _gate_spans(kb, library)
+    lags: dict[str, ast.Expr] = {}  # level -> its rest point with the rates held
+    for level, g in list(levels.items()):
+        slope = _relaxation(_unclipped(g), level, library)
+        if slope is not None:
+            # the level relaxes toward a function of the rates: it comes to rest by
+            # itself where its increment vanishes, the rates held as they are
+            lags[level] = ast.Call("+", (ast.Var(level), ast.Call("/", (_unclipped(g), ast.Num(-slope)))))
+            del levels[level]
     for level, g in levels.items():
         candidates = [r for r in sorted(free_vars(g) - {level}) if _gains(deeper, r)]
         if len(candidates) != 1:
@@ -94,6 +105,19 @@ def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: s
         graded[level] = _unclipped(g)
         at_rest[rate] = ast.Num(_root(graded[level], rate, library))
         strength += [_opened(step, deeper, gates, library) for step in _gains(deeper, rate)]
+    mapping: dict[str, ast.Expr] = {**at_rest, **lags}
+    if levels:
+        mapping.update(_braked(target, levels, rates, graded, at_rest, strength))
+    core = algebra.fold(algebra.substitute(target.core, mapping))
+    core, functions = _as_function(kb, target, core)
+    rest = _with_core(target, core, deeper.elements, deeper.taken, functions)
+    rest_rates = tuple(sorted((r, float(v.value)) for r, v in at_rest.items()))
+    return Chain(rest, retrieve(kb, rest, goal_text), rest_rates)
+
+
+def _braked(target, levels, rates, graded, at_rest, strength) -> dict[str, ast.Expr]:
+    """Each integrating level -> where it stops when its rate is braked to rest at the
+    constant deceleration the control's strength gives (the module's docstring)."""
     error = ast.Call("-", (ast.Num(1.0), algebra.substitute(target.veracity, at_rest)))
     decel = ast.Call(
         "*",
@@ -103,7 +127,7 @@ def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: s
         # a strength a shut gate with no known stop brings to 0 here: no braking, so
         # the rest point runs off as far as the floor lets it (at rest, nowhere)
         decel = ast.Call("max", (ast.Num(NO_BRAKE), decel))
-    mapping: dict[str, ast.Expr] = dict(at_rest)
+    mapping: dict[str, ast.Expr] = {}
     for level, g in levels.items():
         r, r0 = ast.Var(rates[level]), at_rest[rates[level]]
         # how far the rate is from rest, and its mean while braking (R / 2 when R0 = 0)
@@ -112,11 +136,7 @@ def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: s
         half = algebra.substitute(graded[level], {r.name: mean})
         braking = ast.Call("/", (ast.Call("*", (left, half)), decel))
         mapping[level] = ast.Call("+", (ast.Var(level), g, braking))
-    core = algebra.fold(algebra.substitute(target.core, mapping))
-    core, functions = _as_function(kb, target, core)
-    rest = _with_core(target, core, deeper.elements, deeper.taken, functions)
-    rest_rates = tuple(sorted((r, float(v.value)) for r, v in at_rest.items()))
-    return Chain(rest, retrieve(kb, rest, goal_text), rest_rates)
+    return mapping
 
 
 def _levels(target: Target, retrieval: Retrieval) -> dict[str, ast.Expr]:
@@ -201,6 +221,31 @@ def _root(g: ast.Expr, rate: str, library: FunctionLibrary) -> float:
     if abs(e1 - e0) < 1e-12 or abs((e2 - e1) - (e1 - e0)) > 1e-9:
         return 0.0
     return -e0 / (e1 - e0) + 0.0  # + 0.0: no -0.0 in the learned file
+
+
+def _relaxation(g: ast.Expr, level: str, library: FunctionLibrary) -> float | None:
+    """The slope of the level's increment in the level itself, when the increment reads
+    the level, is linear in it and the slope is a negative constant (a first-order lag:
+    a bulb's brightness following its dimmer, ``(* 0.2 (- (* 100 ?l) ?x))``, slope
+    -0.2); else None. Sampled at a few values of the other variables."""
+    others = sorted(free_vars(g) - {level})
+    if level not in free_vars(g) or not others:
+        return None
+    fn = compile_expr(g, library)
+    slopes = set()
+    for k, base in enumerate((0.0, 0.37, 1.9)):
+        env = {v: base + 0.13 * i for i, v in enumerate(others)}
+        try:
+            e0, e1, e2 = (float(fn({**env, level: x})) for x in (0.0, 1.0, 2.0 + k))
+        except (ArithmeticError, ValueError, TypeError):
+            return None
+        slope = e1 - e0
+        if abs((e2 - e1) - (1.0 + k) * slope) > 1e-9 * max(1.0, abs(e2)):
+            return None
+        slopes.add(round(slope, 9))
+    if len(slopes) != 1 or (slope := slopes.pop()) >= -1e-12 or slope <= -1.0 - 1e-12:
+        return None  # a growth, a varying slope, or a step that overshoots its rest
+    return slope
 
 
 def _max(exprs: list[ast.Expr]) -> ast.Expr:
