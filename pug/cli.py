@@ -82,6 +82,7 @@ def _execute(scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, qu
     from pug.session import DEFAULT_SCENARIO, bundled, make_session
 
     path = resolve(scenario, "scenarios") if scenario is not None else str(bundled("scenarios/" + DEFAULT_SCENARIO))
+    kb_paths = tuple(resolve(k, "kb") for k in kb_paths)  # `--kb rover-skills` names a bundled file
     scenario_name = click.get_current_context().meta.get("pug.scenario")
     if plot_path:
         from pug.plot import check_plot_path
@@ -179,6 +180,7 @@ def check(files) -> None:
     """
     from pug.check import check_files
 
+    files = [_bundled_or_path(f) for f in files]
     warnings: list[PugError] = []
     errors, sources = check_files(files, warnings)
     found = sorted(errors + warnings, key=lambda e: (e.span.file, e.span.line, e.span.column) if e.span else ("", 0, 0))
@@ -191,6 +193,14 @@ def check(files) -> None:
         sys.exit(EXIT_USAGE)
     what = _count(len(files), "file")
     click.echo(f"checked {what}: no errors" + (f", {counts[0]}" if counts else ""))
+
+
+def _bundled_or_path(name: str) -> str:
+    """A path, or a bundled scenario's or knowledge file's name (`pug check approach`)."""
+    try:
+        return resolve(name, "scenarios")  # a scenario first: it includes its knowledge
+    except PugError:
+        return resolve(name, "kb")  # else the error lists the bundled knowledge files
 
 
 def _count(n: int, word: str) -> str:
@@ -264,7 +274,7 @@ def sweep(family, count, seed, workers, scheduler, output, kb_paths, no_learn, m
             Path(output).mkdir(parents=True, exist_ok=True)
         except OSError as e:
             raise PugError(None, f"cannot write results to {output}: {e.strerror}") from None
-    spec = sweeping.Spec(str(family), tuple(kb_paths), seed, not no_learn, max_cycles)
+    spec = sweeping.Spec(str(family), tuple(resolve(k, "kb") for k in kb_paths), seed, not no_learn, max_cycles)
     workers = workers or os.cpu_count() or 1
     console = Console(highlight=False)
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())

@@ -55,7 +55,7 @@ def resolve(name: str, folder: str, sub: str = "") -> str:
     if "/" in name or "\\" in name:
         return name  # a path after all: the loader reports it missing
     names = bundled_names(folder, sub)
-    what = "family" if sub == "families" else "scenario"
+    what = "family" if sub == "families" else "knowledge file" if folder == "kb" else "scenario"
     raise PugError(
         None,
         f"'{name}' is neither a file nor a bundled {what} (bundled: {', '.join(names)}){did_you_mean(name, names)}",

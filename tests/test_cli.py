@@ -172,3 +172,13 @@ def test_a_goal_just_short_of_the_threshold_does_not_print_as_reaching_it():
 
     assert _beside(0.79996, 0.8) == "0.79996"
     assert _beside(0.8, 0.8) == "0.800" and _beside(0.8704, 0.9) == "0.870"
+
+
+def test_check_and_kb_take_bundled_names(pug_cli, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # nothing here: the names must come from the bundle
+    ran = pug_cli("check", "approach", "rover-skills")
+    assert ran.code == 0 and "checked 2 files: no errors" in ran.stdout, ran.stderr
+    ran = pug_cli("run", "approach", "--kb", "rover-skills", "--no-learn", "-q")
+    assert ran.code == 0, ran.stderr
+    ran = pug_cli("check", "rover-skils")
+    assert ran.code == 2 and "bundled knowledge file" in ran.stderr and "rover-skills" in ran.stderr, ran.stderr
