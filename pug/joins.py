@@ -242,15 +242,17 @@ class JoinCompiler:
         made = "{" + ", ".join(f"{k}: {'ident' if is_id else code}" for k, is_id, code in slots) + "}"
         self.emit(f"if old is None or v > old.veracity: {table}[ident] = _Belief({name}, ident, {made}, v)")
 
-    def changes(self, process: ast.Process) -> None:
-        """A process match's increments, added into `out` keyed (id, attribute)."""
+    def changes(self, process: ast.Process, ver: str | None = None) -> None:
+        """A process match's increments, added into `out` keyed (id, attribute), each
+        weighed by `ver`, its conditions' conjunction (as `state.CProcess.increments`)."""
         for change in process.changes:
             ident = self.id_code(change.get("id"), self.scope) or "None"
             for slot in change.slots:
                 if slot.attr == "id":
                     continue
                 k = self.key_code(change.get("id"), ident, slot.attr)
-                self.emit(f"out[{k}] = out.get({k}, 0.0) + {self.expr(slot.value)}")
+                weight = f" * {ver}" if ver is not None else ""
+                self.emit(f"out[{k}] = out.get({k}, 0.0) + ({self.expr(slot.value)}){weight}")
 
     def key_code(self, _value, ident: str, attr: str) -> str:
         """A local holding the (id, attribute) key of one increment."""
@@ -690,7 +692,7 @@ class Layer:
         pc.tables = {n: f"B.get({pc.const(n)})" for n in names}
         for process in processes:
             pc.first_only = bool(process.conditions)
-            pc.structure(process, lambda _ver, p=process: _process_body(pc, p))
+            pc.structure(process, lambda ver, p=process: _process_body(pc, p, ver))
         self.predict, self.predict_source = pc.function("_predict", "P, B", ["out = {}"], ["return out"], {})
         self.advance = _advance(library, names, percepts, dynamic, processes, control_attrs)
 
@@ -720,7 +722,7 @@ def _advance(library, names, percepts, dynamic, processes, control_attrs):
     ac.emit("out = {}")
     for process in processes:
         ac.first_only = bool(process.conditions)
-        ac.structure(process, lambda _ver, p=process: _process_body(ac, p))
+        ac.structure(process, lambda ver, p=process: _process_body(ac, p, ver))
     if ac.unknown:
         return None
     ac.lines = _straighten(ac.lines)
@@ -803,8 +805,8 @@ class _AdvanceCompiler(LayerCompiler):
         super().structure(form, body)
 
 
-def _process_body(pc: LayerCompiler, process: ast.Process) -> None:
-    pc.changes(process)
+def _process_body(pc: LayerCompiler, process: ast.Process, ver: str) -> None:
+    pc.changes(process, ver if process.conditions else None)
     if pc.first_only:
         pc.emit("hit = True")
         pc.emit("break")

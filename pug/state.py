@@ -287,13 +287,16 @@ class CProcess:
         )
 
     def increments(self, state: BeliefState, out: dict) -> None:
-        """The reference path: each element match, with its first condition match."""
+        """The reference path: each element match, with its first condition match,
+        its increments weighed by that match's conditions (a breaker closed halfway
+        lets half the current through; a belief of veracity 0 lets none), as the
+        learner's ?next weighs a process's own term (docs/semantics.md §4)."""
         for env in match_elements(self.elements, state.percepts, {}):
-            for env2, _v in match_conditions(self.conditions, state, env):
+            for env2, v in match_conditions(self.conditions, state, env):
                 env3 = bind_all(self.binds, env2)
                 for ident, attr, fn in self.changes:
                     key = (instantiate(ident, env3), attr)
-                    delta = fn(env3)
+                    delta = fn(env3) * v if self.conditions else fn(env3)
                     out[key] = out.get(key, 0.0) + delta
                 break
 

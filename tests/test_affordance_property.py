@@ -65,9 +65,6 @@ PROPERTY_GAPS: dict[str, str] = {
     "jerk": "a chain three deep learned by lookahead (no rest point): its affordance promises the "
     "position's progress two steps on, and one step of the thruster moves only the acceleration "
     "(docs/learning.md section 7)",
-    "fuse": "the process world applies a process whose :conditions match whatever their veracity (a breaker "
-    "closed 0.05, veracity 0, still lets the kiln heat); the learned affordance weighs the condition by its "
-    "veracity, so it is 0 where the executed step helps (docs/learning.md section 7)",
 }
 
 
