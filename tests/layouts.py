@@ -7,6 +7,7 @@ with room to turn, and none starts near the robot or the target.
 
 from __future__ import annotations
 
+import json
 import math
 import random
 from pathlib import Path
@@ -80,3 +81,24 @@ def run_traced(path, kbs=(), *, learn: bool, folder: Path):
         session = make_session(path, kbs, learn=learn, trace_stream=fh)
         result = session.agent.run()
     return session, result, trace
+
+
+def at_first_search():
+    """The avoid-obstacles demo with the hand skills, stepped up to the motion planner's
+    first search (the task plan is predicted to collide): (agent, planner, state, trees)."""
+    session = make_session(bundled("scenarios/avoid-obstacles.pug"), [bundled("kb/rover-skills.pug")], learn=False)
+    agent = session.agent
+    planner = agent.motion
+    while not planner.maintenance:
+        agent.step()
+    state = agent.inference.infer(agent.world.perceive())
+    return agent, planner, state, agent.task.plan(agent.goals, state, agent.threshold)
+
+
+def run_learning(text: str, folder: Path, name: str):
+    """Write a rover scenario (text with {rover} for the bundled kb), run it learning
+    from scratch with a trace: (result, trace path, trace records)."""
+    path = folder / f"{name}.pug"
+    path.write_text(text.format(rover=bundled("kb/rover.pug")), encoding="utf-8")
+    _session, result, trace = run_traced(path, learn=True, folder=folder)
+    return result, trace, [json.loads(line) for line in trace.read_text().splitlines()]

@@ -3,13 +3,12 @@ motion planner taking one side of a control its candidate intentions pull both w
 
 from __future__ import annotations
 
-import json
 import math
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from layouts import min_clearance, run_traced
+from layouts import at_first_search, min_clearance, run_learning
 
 from pug.beliefs import Inference
 from pug.learn import Learner
@@ -138,12 +137,9 @@ def test_a_robot_backing_toward_a_target_behind_an_obstacle_swerves_around_it(tm
     """The target lies behind the robot, so the learner takes move-rate - (it helps
     now); the forward cone cannot see the obstacle on the way back, the rear cone does:
     the robot learns to keep it out of the rear cone and never touches it."""
-    path = tmp_path / "back-into.pug"
-    path.write_text(REAR.format(rover=bundled("kb/rover.pug")), encoding="utf-8")
-    _session, result, trace = run_traced(path, learn=True, folder=tmp_path)
+    result, trace, records = run_learning(REAR, tmp_path, "back-into")
     assert result.achieved and result.collisions == 0
     assert min_clearance(trace) > 0.05
-    records = [json.loads(line) for line in trace.read_text().splitlines()]
     goals = {r["goal"] for r in records if r["type"] == "learned"}
     assert "(not (in-rear-collision-cone ^id (R1 B1)))" in goals
 
@@ -171,12 +167,9 @@ def test_a_danger_first_predicted_ahead_is_prepared_for_before_it_is_near(tmp_pa
     is learned while the robot is still clear of every obstacle's margin, and the robot
     passes without touching (it touched B4 when the skill was learned only once the
     margin was broken, one cycle too late)."""
-    path = tmp_path / "thread.pug"
-    path.write_text(THREAD.format(rover=bundled("kb/rover.pug")), encoding="utf-8")
-    _session, result, trace = run_traced(path, learn=True, folder=tmp_path)
+    result, trace, records = run_learning(THREAD, tmp_path, "thread")
     assert result.achieved and result.collisions == 0
     assert min_clearance(trace) > 0.05
-    records = [json.loads(line) for line in trace.read_text().splitlines()]
     margin = [r["cycle"] for r in records if r["type"] == "learned" and "robot-too-close" in r["goal"]]
     assert margin
     gaps = {}
@@ -195,15 +188,7 @@ def test_backing_off_never_keeps_a_plan_predicted_to_make_contact():
     """While searches keep failing the planner keeps the last one's best plan for a few
     cycles without searching, but not once that plan is predicted to hit something:
     then it searches again (obstacles seed 966 once kept such a plan into B4)."""
-    from pug.session import make_session
-
-    session = make_session(bundled("scenarios/avoid-obstacles.pug"), [bundled("kb/rover-skills.pug")], learn=False)
-    agent = session.agent
-    planner = agent.motion
-    while not planner.maintenance:  # up to the first search: the task plan is predicted to collide
-        agent.step()
-    state = agent.inference.infer(agent.world.perceive())
-    trees = agent.task.plan(agent.goals, state, agent.threshold)
+    agent, planner, state, trees = at_first_search()
     base = list(dict.fromkeys(i for t in trees for i in t.executing()))
     assert planner._contact(planner.simulator.rollout(state, base, agent.goals, agent.threshold))
     searched = []

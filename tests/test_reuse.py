@@ -4,6 +4,7 @@ predicted reuses that trajectory, shifted by a step, and equals a fresh one."""
 from __future__ import annotations
 
 import pytest
+from layouts import at_first_search
 
 from pug.session import bundled, make_session
 from pug.simulate import Simulator
@@ -51,13 +52,7 @@ def test_a_state_off_the_prediction_is_simulated_afresh():
 def test_searches_back_off_while_they_keep_failing(monkeypatch):
     from pug import motion
 
-    session = make_session(bundled("scenarios/avoid-obstacles.pug"), [bundled("kb/rover-skills.pug")], learn=False)
-    agent = session.agent
-    planner = agent.motion
-    while not planner.maintenance:  # up to the first search: the task plan is predicted to collide
-        agent.step()
-    state = agent.inference.infer(agent.world.perceive())
-    trees = agent.task.plan(agent.goals, state, agent.threshold)
+    _agent, planner, state, trees = at_first_search()
     searched = []
     search = planner.search
 
