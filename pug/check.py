@@ -42,21 +42,28 @@ MISMATCH = "$MISMATCH"
 RESERVED = frozenset(PRIMITIVES) | {"cond"}  # operator names a `function` may not take
 
 
-def check_files(files: Iterable[str], warnings: list[PugError] | None = None) -> tuple[list[PugError], dict[str, str]]:
-    """Load and check each file on its own (with its includes); every error found, each
-    once even when several files include the same one, and the texts they point into.
-    Warnings (PugWarning) are appended to `warnings` when given."""
+def check_files(
+    files: Iterable[str], warnings: list[PugError] | None = None, *, each: bool = False
+) -> tuple[list[PugError], dict[str, str]]:
+    """Load the files together into one knowledge base (with their includes), as
+    `pug run SCENARIO --kb ...` does, and check it; `each`: check every file on its own
+    instead. Every error found, each once even when several files include the same
+    one, and the texts they point into. Warnings (PugWarning) are appended to
+    `warnings` when given."""
+    files = [str(f) for f in files]
     errors: list[PugError] = []
     sources: dict[str, str] = {}
     seen: set[tuple[Span | None, str]] = set()
-    for name in files:
+    for group in [[f] for f in files] if each else [files]:
         loader = Loader()
-        loader.load(name)
+        for name in group:
+            loader.load(name)
         sources.update(loader.kb.sources)
         found = list(loader.errors)
         checker = Checker(loader.kb, loader.modules, broken=loader.broken, incomplete=loader.incomplete)
         found += checker.run()
-        found += _no_forms(str(name), loader, found)
+        for name in group:
+            found += _no_forms(name, loader, found)
         for error in _ordered(found + checker.warnings, loader.kb.files):
             key = (error.span, error.message)
             if key not in seen:

@@ -171,9 +171,11 @@ def learn(scenario, output, force, kb_paths, trace_path, plot_path, no_learn, ma
 
 @main.command()
 @click.argument("files", nargs=-1, required=True, type=click.Path())
+@click.option("--each", is_flag=True, help="Check every file on its own (e.g. a folder of separate domains).")
 @user_errors
-def check(files) -> None:
-    """Parse and validate FILES (with their includes), reporting every error found.
+def check(files, each) -> None:
+    """Parse and validate FILES (with their includes) loaded together as one knowledge
+    base, as `pug run SCENARIO --kb FILE` loads them; report every error found.
 
     \b
     Exit status: 0 no errors (warnings leave it 0), 2 errors.
@@ -182,7 +184,7 @@ def check(files) -> None:
 
     files = [_bundled_or_path(f) for f in files]
     warnings: list[PugError] = []
-    errors, sources = check_files(files, warnings)
+    errors, sources = check_files(files, warnings, each=each)
     found = sorted(errors + warnings, key=lambda e: (e.span.file, e.span.line, e.span.column) if e.span else ("", 0, 0))
     if found:
         click.echo(PugErrors(found).render(sources), err=True)

@@ -6,10 +6,16 @@ In the source tree they are the top-level folders ``grammars/``, ``kb/`` and
 finds them inside the package and an editable one (or a plain checkout) finds them at
 the top of the source tree. (``importlib.resources`` is no help here: the data folders
 have no ``__init__.py``, and a namespace package's files are not one real path.)
+
+A bundled file also has a stable name, ``pug:kb/rover.pug``, that an ``include`` may
+use and that written files (learned knowledge, a sweep's failing instances) use for
+bundled includes: a path into site-packages breaks when the file is copied or read
+from another environment, while the name resolves wherever pug is installed.
 """
 
 from __future__ import annotations
 
+import os
 from functools import cache
 from pathlib import Path
 
@@ -17,6 +23,9 @@ from pathlib import Path
 FOLDERS = ("grammars", "kb", "scenarios")
 
 _PACKAGE = Path(__file__).resolve().parent
+
+#: how an include (or a command-line argument) names a bundled file: "pug:kb/rover.pug"
+SCHEME = "pug:"
 
 
 @cache
@@ -36,6 +45,41 @@ def bundled(relative: str) -> Path:
     return root / rest if rest else root
 
 
+def from_name(name: str) -> Path:
+    """The file a stable name ``pug:FOLDER/FILE`` names (ValueError: not a shipped folder)."""
+    return bundled(name.removeprefix(SCHEME))
+
+
+def stable_name(path: str | Path) -> str | None:
+    """``pug:kb/rover.pug`` for a file shipped with pug, else None."""
+    real = Path(path).resolve()
+    for folder in FOLDERS:
+        try:
+            rest = real.relative_to(_root(folder).resolve())
+        except ValueError:
+            continue
+        return f"{SCHEME}{folder}/{rest.as_posix()}"
+    return None
+
+
+def locate(include: str, base: Path) -> Path:
+    """Where an ``include`` written in a file of folder `base` points: a stable name is
+    resolved here, any other path is relative to the including file."""
+    return from_name(include) if include.startswith(SCHEME) else base / include
+
+
+def include_path(path: str | Path, base: Path) -> str:
+    """What a written file in folder `base` includes to reach `path`: a bundled file by
+    its stable name, a near file relatively (a project stays movable), a far one by its
+    absolute path."""
+    name = stable_name(path)
+    if name is not None:
+        return name
+    real = Path(path).resolve()
+    rel = os.path.relpath(real, Path(base).resolve())
+    return rel if rel.count("..") <= 2 else str(real)
+
+
 def bundled_names(folder: str, sub: str = "") -> list[str]:
     """The names of the bundled .pug files in a folder: ``bundled_names("scenarios")``."""
     root = bundled(f"{folder}/{sub}" if sub else folder)
@@ -47,6 +91,11 @@ def resolve(name: str, folder: str, sub: str = "") -> str:
     is neither is the user's error, listing what is bundled."""
     from pug.errors import PugError, did_you_mean
 
+    if name.startswith(SCHEME):
+        try:
+            return str(from_name(name))  # a missing one is reported by the loader
+        except ValueError as exc:
+            raise PugError(None, f"'{name}': {exc}") from None
     if Path(name).exists() or name.endswith(".pug"):
         return name  # a path: a missing one is reported by the loader, at FILE:1:1
     found = bundled(f"{folder}/{sub}/{name}.pug" if sub else f"{folder}/{name}.pug")

@@ -12,7 +12,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
 import time
 from collections import Counter
 from collections.abc import Callable, Iterable
@@ -22,6 +21,7 @@ from pathlib import Path
 
 from pug.errors import PugError, Span
 from pug.events import PERCEIVE
+from pug.resources import include_path
 from pug.session import load_checked
 from pug.syntax import ast
 from pug.syntax.printer import print_form
@@ -270,5 +270,5 @@ def replay_source(scenario: ast.Scenario, kb_files: Iterable[str], folder: Path,
         "",
     ]
     for f in kb_files:
-        lines.append(print_form(ast.Include(os.path.relpath(Path(f).resolve(), folder.resolve()))))
+        lines.append(print_form(ast.Include(include_path(f, folder))))
     return "\n".join(lines) + "\n\n" + print_form(scenario) + "\n"

@@ -4,6 +4,7 @@ are collected (all of them, each once, with positions)."""
 from __future__ import annotations
 
 import textwrap
+from pathlib import Path
 
 import pytest
 
@@ -42,13 +43,35 @@ def test_bundled_files_check_clean(path):
     assert errors == [], "\n".join(e.render() for e in errors)
 
 
-def test_bundled_files_check_clean_together():
-    errors, _ = check_files([str(p) for p in BUNDLED])
-    assert errors == []
+def test_bundled_files_check_clean_each_on_its_own_and_the_rover_files_together():
+    assert check_files([str(p) for p in BUNDLED], each=True)[0] == []
+    rover = [bundled(f) for f in ("kb/rover.pug", "kb/rover-skills.pug", "scenarios/approach.pug")]
+    assert check_files([*rover, bundled("scenarios/avoid-obstacles.pug")])[0] == []
+
+
+def test_files_named_together_are_one_knowledge_base_as_run_loads_them(check, tmp_path):
+    """A skill in one file may use a concept of another (as `run S --kb K` allows), and a
+    name both define is a duplicate, as `run` reports it; --each checks them apart."""
+    (tmp_path / "k.pug").write_text(
+        "(control robot ^move-rate :max 0.1)\n(concept (near ^id ?r) :elements ((robot ^id ?r ^x ?x)) :veracity 1.0)\n",
+        encoding="utf-8",
+    )
+    (tmp_path / "s.pug").write_text(
+        "(skill (go ?r) :elements ((robot ^id ?r)) :control ((robot ^id ?r ^move-rate +)) :target (near ^id ?r))\n",
+        encoding="utf-8",
+    )
+    (tmp_path / "twin.pug").write_text("(concept (near ^id ?r) :elements ((robot ^id ?r)) :veracity 0.5)\n")
+    assert check_files(["k.pug", "s.pug"])[0] == []
+    alone = [e.message for e in check_files(["s.pug"])[0]]
+    assert any("undefined predicate 'near'" in m for m in alone) and any("^move-rate" in m for m in alone)
+    twice = check_files(["k.pug", "twin.pug"])[0]
+    assert [(e.span.file, e.span.line, e.span.column) for e in twice] == [("twin.pug", 1, 1)]
+    assert "duplicate concept 'near' (first defined at k.pug:2:1)" in twice[0].message
+    assert check_files(["k.pug", "twin.pug"], each=True)[0] == []
 
 
 def test_the_cli_exits_0_on_clean_files(pug_cli):
-    ran = pug_cli("check", *BUNDLED)
+    ran = pug_cli("check", "--each", *BUNDLED)
     assert ran.code == 0 and ran.stderr == ""
 
 
@@ -491,3 +514,54 @@ def test_a_veracity_or_motive_function_that_is_a_string_is_an_error(check):
     )
     assert (3, 39, ":veracity is a string: it must be a numeric expression") in found
     assert (4, 32, "a motive's :function is a string: it must be a numeric expression") in found
+
+
+def test_an_empty_goal_list_is_an_error_in_check_and_at_load(check, tmp_path, pug_cli):
+    """With no goals a run would be 'achieved' before its first cycle (exit 0, nothing
+    tested): the scenario (or family) is rejected at its empty :goals."""
+    text = """\
+        (include "pug:kb/rover.pug")
+        (scenario bare :world rover2d
+          :entities ((robot ^id R1 ^x 2.0 ^y 5.0 ^heading 0.0 ^radius 0.15 ^fuel 50.0))
+          :goals ())
+        (family none :world rover2d
+          :entities ((robot ^id R1 ^x 2.0 ^y 5.0 ^heading 0.0 ^radius 0.15 ^fuel 50.0))
+          :goals ())
+        """
+    assert check(text) == [
+        (4, 10, "scenario :goals is empty: it needs at least one goal, e.g. ((robot-at ^id (R1 O1)))"),
+        (7, 10, "family :goals is empty: it needs at least one goal, e.g. ((robot-at ^id (R1 O1)))"),
+    ]
+    ran = pug_cli("run", tmp_path / "t.pug", "--scenario", "bare")
+    assert ran.code == 2 and ":4:10: error: scenario :goals is empty" in ran.stderr
+
+
+def test_include_names_a_bundled_file_by_its_stable_name(check, tmp_path):
+    scenario = """\
+        (scenario mine :world rover2d
+          :entities ((robot ^id R1 ^x 2.0 ^y 5.0 ^heading 0.0 ^radius 0.15 ^fuel 50.0)
+                     (object ^id O1 ^type target ^x 5.0 ^y 5.0 ^radius 0.4))
+          :goals ((robot-at ^id (R1 O1))))
+        """
+    assert check('(include "pug:kb/rover.pug")\n' + scenario) == []
+    # the same file reached by its path and by its name is loaded once: no duplicates
+    assert check(f'(include "pug:kb/rover.pug")\n(include "{bundled("kb/rover.pug")}")\n' + scenario) == []
+    found = check('(include "pug:kb/rovers.pug")\n(include "pug:kbs/rover.pug")\n' + scenario)
+    assert [(line, col) for line, col, _ in found] == [(1, 1), (2, 1)]
+    assert found[0][2].startswith("included file 'pug:kb/rovers.pug' not found")
+    assert found[1][2].startswith("include 'pug:kbs/rover.pug': not a shipped folder: 'kbs'")
+
+
+def test_stable_names_of_bundled_files_and_of_written_includes(tmp_path):
+    from pug.resources import include_path, resolve, stable_name
+
+    rover = bundled("kb/rover.pug")
+    assert stable_name(rover) == "pug:kb/rover.pug"
+    assert stable_name(bundled("scenarios/families/approach.pug")) == "pug:scenarios/families/approach.pug"
+    assert stable_name(tmp_path / "mine.pug") is None
+    assert include_path(rover, tmp_path) == "pug:kb/rover.pug"
+    (tmp_path / "lab" / "out").mkdir(parents=True)
+    assert include_path(tmp_path / "lab" / "mine.pug", tmp_path / "lab" / "out") == "../mine.pug"
+    far = tmp_path / "a" / "b" / "c" / "d"
+    assert include_path(tmp_path / "x.pug", far) == str((tmp_path / "x.pug").resolve())
+    assert Path(resolve("pug:kb/rover-skills.pug", "kb")) == bundled("kb/rover-skills.pug")

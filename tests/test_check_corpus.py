@@ -128,7 +128,7 @@ def test_shared_include_errors_are_reported_once(monkeypatch, tmp_path):
 def test_the_real_command_on_the_whole_corpus():
     """One real process over every case: exit 2, positioned errors, no traceback."""
     proc = subprocess.run(
-        [sys.executable, "-m", "pug.cli", "check", *CASES],
+        [sys.executable, "-m", "pug.cli", "check", "--each", *CASES],
         cwd=CORPUS,
         capture_output=True,
         text=True,

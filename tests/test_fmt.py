@@ -320,7 +320,7 @@ SCENARIOS = st.builds(
     name=SYMBOLS,
     world=SYMBOLS,
     entities=tuples(CONSTANT_PATTERNS),
-    goals=tuples(conditions()),
+    goals=tuples(conditions(), min_size=1),  # an empty :goals is an error
     max_cycles=st.one_of(st.none(), st.integers(min_value=1, max_value=10**6)),
     threshold=st.one_of(st.none(), st.floats(min_value=0.01, max_value=1.0)),
 )

@@ -3,6 +3,10 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
+import sys
 import tomllib
 from pathlib import Path
 
@@ -44,3 +48,55 @@ def test_bundled_names_resolve_also_inside_a_subfolder(tmp_path, monkeypatch):
     assert resolve("lab/mine", "scenarios") == "lab/mine"  # a path: the loader reports it missing
     with pytest.raises(PugError, match="did you mean 'approach'"):
         resolve("aproach", "scenarios")
+
+
+def _installed_layout(into: Path) -> Path:
+    """The package as a non-editable install lays it out (pyproject's packages, with the
+    data folders mapped inside pug/), without building a wheel: a folder for PYTHONPATH."""
+    config = _config()
+    for package in config["packages"]:
+        source = ROOT / config["package-dir"].get(package, package.replace(".", "/"))
+        target = into / package.replace(".", "/")
+        target.mkdir(parents=True, exist_ok=True)
+        patterns = ["*.py", *config["package-data"].get(package, [])]
+        for pattern in patterns:
+            for f in source.glob(pattern):
+                shutil.copy2(f, target / f.name)
+    return into
+
+
+def _pug(site: Path, cwd: Path, *args: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(site)}
+    return subprocess.run(
+        [sys.executable, "-m", "pug.cli", *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=120
+    )
+
+
+def test_a_learned_file_names_bundled_knowledge_so_it_works_from_another_install(tmp_path):
+    """Learned from one install, the file is copied away and used from another install
+    once the first is gone: its include of the bundled kb must name no site-packages."""
+    first, second = _installed_layout(tmp_path / "venv1"), _installed_layout(tmp_path / "venv2")
+    work, elsewhere = tmp_path / "work", tmp_path / "elsewhere"
+    work.mkdir()
+    elsewhere.mkdir()
+    where = _pug(first, work, "--version")  # the layout, not the checkout, is what runs
+    assert where.returncode == 0, where.stderr
+    learned = _pug(first, work, "learn", "approach", "-o", "learned.pug", "-q")
+    assert learned.returncode == 0, learned.stderr
+    text = (work / "learned.pug").read_text(encoding="utf-8")
+    assert '(include "pug:kb/rover.pug")' in text and "venv1" not in text
+    shutil.copy2(work / "learned.pug", elsewhere / "learned.pug")
+    shutil.rmtree(first)
+    checked = _pug(second, elsewhere, "check", "learned.pug")
+    assert checked.returncode == 0, checked.stderr
+    rerun = _pug(second, elsewhere, "run", "approach", "--kb", "learned.pug", "--no-learn", "-q")
+    assert rerun.returncode == 0, rerun.stderr
+
+
+def test_the_layout_used_above_is_the_installed_one(tmp_path):
+    site = _installed_layout(tmp_path / "site")
+    env = {**os.environ, "PYTHONPATH": str(site)}
+    code = "import pug, pug.resources as r; print(pug.__file__); print(r.bundled('kb/rover.pug'))"
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert all(line.startswith(str(site)) for line in out.stdout.split()), out.stdout

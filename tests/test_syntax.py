@@ -280,7 +280,7 @@ def test_builder_errors_name_the_place():
           :veracty 1.0)
         (skill (s ?x) :elements ((robot ^id ?x)) :control ((robot ^id ?x ^v +)))
         (motive (a ^id ?x) :function 1 :type sometimes)
-        (scenario z :entities ((robot ^id R1 ^x ?v)) :goals ())
+        (scenario z :entities ((robot ^id R1 ^x ?v)) :goals ((g ^id R1)))
         """)
     with pytest.raises(PugErrors) as info:
         parse_text(text, "f.pug")
@@ -294,7 +294,7 @@ def test_builder_errors_name_the_place():
 
 
 def test_scenario_records_where_its_world_is_written():
-    (scenario,) = parse_text("(scenario s\n  :world process :entities () :goals ())", "f.pug").forms
+    (scenario,) = parse_text("(scenario s\n  :world process :entities () :goals ((g ^id A)))", "f.pug").forms
     assert scenario.world == "process"
     assert scenario.world_span == Span("f.pug", 2, 10, 2, 17)
 
@@ -351,7 +351,7 @@ def test_knowledge_files_follow_includes_and_keep_one_file_domains(tmp_path, mon
     """Every file that defines knowledge, named or reached through includes, scenario or
     not; a file holding only includes and scenarios is none."""
     monkeypatch.chdir(tmp_path)
-    scenario = "(scenario {} :world process :entities () :goals ())\n"
+    scenario = "(scenario {} :world process :entities () :goals ((g ^id A)))\n"
     (tmp_path / "base.pug").write_text("(function f (?x) ?x)\n")
     (tmp_path / "domain.pug").write_text('(include "base.pug")\n(function g (?x) ?x)\n' + scenario.format("d"))
     (tmp_path / "mine.pug").write_text('(include "domain.pug")\n' + scenario.format("m"))

@@ -3,10 +3,10 @@ written atomically; a learned file named both as -o and as --kb is merged, never
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 from pug.errors import PugError, Span
+from pug.resources import include_path, stable_name
 from pug.syntax import ast
 from pug.syntax.loader import parse_file
 from pug.syntax.printer import print_form
@@ -21,14 +21,16 @@ def learned_source(session, out_path: Path | None) -> str:
     line or reached through includes, and whether or not it also holds a scenario (a
     one-file domain), so the learned file checks on its own; a run that loads it again
     reads each file once (the loader follows a resolved path only once) and takes its
-    scenario only from the scenario file. Includes are relative to the output file's
-    folder (the current directory for stdout). When the output file is itself one of
+    scenario only from the scenario file. A bundled file is included by its stable name
+    (``pug:kb/rover.pug``), any other relative to the output file's folder (the current
+    directory for stdout). When the output file is itself one of
     the loaded knowledge files (``--kb L.pug -o L.pug``), its forms are kept ahead of
     the new ones instead of being included, so nothing it held is lost."""
     kb = session.kb
     base = Path(out_path).resolve().parent if out_path is not None else Path.cwd()
     me = Path(out_path).resolve() if out_path is not None else None
-    lines = [HEADER, f";;; scenario {session.scenario.name} ({session.scenario_file})", ""]
+    where = stable_name(session.scenario_file) or session.scenario_file
+    lines = [HEADER, f";;; scenario {session.scenario.name} ({where})", ""]
     files = kb.knowledge_files
     kept: list[ast.Form] = []
     for file in files:
@@ -36,9 +38,7 @@ def learned_source(session, out_path: Path | None) -> str:
         if real == me:
             kept = [f for f in parse_file(real)[0].forms if not isinstance(f, ast.Include)]
             continue
-        rel = os.path.relpath(real, base)
-        # a relative include keeps a project movable; far-away files are named absolutely
-        lines.append(print_form(ast.Include(rel if rel.count("..") <= 2 else str(real))))
+        lines.append(print_form(ast.Include(include_path(real, base))))
     text = "\n".join(lines) + "\n"
     forms = [*kept, *kb.learned]
     if forms:

@@ -89,7 +89,10 @@ class Builder:
             return None
         for f in spec.fields:
             if f.keyword in fields:
-                values[f.attr] = self.field_value(f, fields[f.keyword], spec.keyword)
+                raw = fields[f.keyword]
+                if f.nonempty and isinstance(raw, SList) and not raw.items:
+                    self.fail(raw, f"{spec.keyword} {f.keyword} is empty: it needs at least {f.nonempty}")
+                values[f.attr] = self.field_value(f, raw, spec.keyword)
                 if f.kind == "world" and "world_span" in spec.node.__dataclass_fields__:
                     values["world_span"] = fields[f.keyword].span
         if spec.keyword == "concept" and ":elements" not in fields and ":conditions" not in fields:

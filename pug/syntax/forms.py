@@ -62,6 +62,7 @@ class Field:
     required: bool = False
     always: bool = False  # the printer writes it even when empty
     choices: tuple[str, ...] = ()  # for kind "choice"
+    nonempty: str = ""  # a list that may not be empty: what it must hold, for the message
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -94,7 +95,10 @@ _ELEMENTS = Field(":elements", "elements", "patterns")
 _CONDITIONS = Field(":conditions", "conditions", "conditions")
 _BINDS = Field(":binds", "binds", "binds")
 _WORLD = Field(":world", "world", "world", always=True)
-_GOALS = Field(":goals", "goals", "conditions", required=True, always=True)
+# no goals would be "achieved" before the first cycle: a run that tests nothing
+_GOALS = Field(
+    ":goals", "goals", "conditions", required=True, always=True, nonempty="one goal, e.g. ((robot-at ^id (R1 O1)))"
+)
 _MAX_CYCLES = Field(":max-cycles", "max_cycles", "count")
 _THRESHOLD = Field(":threshold", "threshold", "fraction")
 

@@ -1,4 +1,5 @@
-"""The loader: files -> one KnowledgeBase, following `include` relative to each file.
+"""The loader: files -> one KnowledgeBase, following `include` relative to each file
+(or to pug's own files, for a stable name such as ``pug:kb/rover.pug``).
 
 Include cycles, missing files and duplicate definitions are user errors; every error
 found across all files is collected. A form with an error is left out and the rest of
@@ -16,6 +17,7 @@ from pathlib import Path
 
 from pug.errors import PugError, PugErrors, Span
 from pug.memory import KnowledgeBase
+from pug.resources import locate
 from pug.syntax import ast
 from pug.syntax.builder import Builder, form_name
 from pug.syntax.reader import decode, read_all
@@ -158,7 +160,13 @@ class Loader:
             self.kb.knowledge_files.append(name)
         for form in result.module.forms:
             if isinstance(form, ast.Include):
-                self.load(real.parent / form.path, (*stack, real), form)
+                try:
+                    target = locate(form.path, real.parent)
+                except ValueError as exc:  # "pug:nowhere/x.pug"
+                    self.incomplete = True
+                    self.errors.append(PugError(form.span, f"include '{form.path}': {exc}", source=result.text))
+                    continue
+                self.load(target, (*stack, real), form)
                 continue
             try:
                 self.kb.add(form)
