@@ -60,8 +60,6 @@ TINY = 1e-6  # an affordance this small cannot promise a rise that rounding woul
 
 # domains the learner solves whose learned skills break the promise
 PROPERTY_GAPS: dict[str, str] = {
-    "spring": "an equilibrium against drift: where the executed hold step and the spring cancel, the "
-    "affordance's gain is float noise (docs/learning.md section 7)",
     "jerk": "a chain three deep learned by lookahead (no rest point): its affordance promises the "
     "position's progress two steps on, and one step of the thruster moves only the acceleration "
     "(docs/learning.md section 7)",
@@ -175,6 +173,20 @@ def horizon(d: Learned, skill: str):
     return at
 
 
+def floor(d: Learned, skill: str) -> float:
+    """The gain below which a learned affordance declares no help: 0, or where drift
+    balances the executed step the resolution of its ?umax (`analyse.resolution`). A
+    rise up to it is no help the affordance could grade, so where the affordance is 0
+    the step may still rise that much. 0 for a hand-written condition."""
+    concept = d.kb.concepts[d.kb.skills[skill].conditions[0].type]
+    gain = concept.binds[3].var if len(concept.binds) > 3 else None
+    for clause in getattr(concept.veracity, "clauses", ()):
+        test = clause.test
+        if isinstance(test, ast.Call) and test.op == "<=" and getattr(test.args[0], "name", None) == gain:
+            return test.args[1].value
+    return 0.0
+
+
 def judge(d: Learned, percepts: dict) -> int:
     """Check the promise for every learned skill's instances in one state."""
     try:
@@ -185,6 +197,7 @@ def judge(d: Learned, percepts: dict) -> int:
     for name in d.skills:
         cskill = d.processor.skills[name]
         rest = horizon(d, name)
+        below = max(GAINED, floor(d, name))
         structure = tuple(c for c in cskill.conditions if not c.is_concept)
         for intention in cskill.instances(state):
             target = intention.target
@@ -207,13 +220,13 @@ def judge(d: Learned, percepts: dict) -> int:
             if affordance > TINY:
                 assert after > before + GAINED, ("affordance > 0 but the step does not help", where)
             elif affordance == 0.0:
-                assert after <= before + GAINED, ("affordance 0 but the executed step helps", where)
+                assert after <= before + below, ("affordance 0 but the executed step helps", where)
                 still = measure(step(d, percepts, {}))
                 if abs(still - before) <= GAINED:  # nothing else moves the target
                     env = intention.bindings()
                     full = {(instantiate(c.entity, env), c.attr): c.sign * c.max for c in cskill.controls}
                     after_full = measure(step(d, percepts, full))
-                    assert after_full <= before + GAINED, ("affordance 0 but a full step helps", where, after_full)
+                    assert after_full <= before + below, ("affordance 0 but a full step helps", where, after_full)
     return judged
 
 

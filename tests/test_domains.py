@@ -65,6 +65,8 @@ STOPS: dict[str, tuple[str, str, str, str, float]] = {
     "train": ("T1", "position", "S1", "position", 12.0),
     "nanostage": ("P1", "x", "K1", "x", 0.00002),
     "gearbox": ("T1", "x", "K1", "x", 0.04),
+    "coast": ("C1", "position", "M1", "position", 0.04),
+    "flywheel": ("W1", "angle", "S1", "angle", 0.9),
 }
 
 # chains that reach the goal but not without passing the mark (docs/learning.md §7)

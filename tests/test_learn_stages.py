@@ -548,3 +548,85 @@ def test_a_stop_is_common_only_when_no_other_attribute_moves_it():
     # the root ?a / ?b moves with both (it is 1 only where they are equal)
     ratio = call("*", b, call("-", a, call("*", b, x)))
     assert _common_root(ratio, "x", library) is None
+
+
+# ---------------------------------------------------------------- unseen shapes (probe, this round)
+
+ALARM = """
+(control alarm ^key :max 1.0)
+(concept (armed ^id ?a)
+  :elements ((alarm ^id ?a ^arming ?k))
+  :veracity (cond ((>= ?k 0.5) 1.0) ((<= ?k 0.0) 0.0) (t (/ ?k 0.5))))
+(concept (sensor-live ^id ?s)
+  :elements ((sensor ^id ?s ^power ?p))
+  :veracity (cond ((> ?p 0.5) 1.0) (t 0.0)))
+(concept (alarmed ^id (?a ?s))
+  :elements ((alarm ^id ?a) (sensor ^id ?s))
+  :conditions ((armed ^id ?a) (sensor-live ^id ?s)))
+(process (keying ?a)
+  :elements ((alarm ^id ?a ^key ?k ^arming ?m))
+  :changes ((alarm ^id ?a ^arming (* 0.2 ?k))))
+"""
+
+
+@pytest.mark.parametrize("arming", [1.0, 0.4])
+def test_a_negated_conjunction_is_graded_by_each_condition(tmp_path, arming):
+    """case 6: (not C) for a C that is only its :conditions holds once one condition
+    fails. Its core sums each condition's distance from holding, so turning the key
+    back counts as progress even while the arming is above 0.5 (armed fully true) and
+    the sensor simply live; the learned sign is the key's -. Before, such a goal was
+    refused: "concept 'alarmed' has no :veracity to analyse" (tests/domains/vault.pug)."""
+    kb = kb_of(tmp_path, ALARM)
+    goal = Goal("alarmed", ("A1", "S1"), negated=True)
+    state = {"alarm": [{"id": "A1", "arming": arming, "key": 0.0}], "sensor": [{"id": "S1", "power": 1.0}]}
+    target, retrieval, env = pipeline(kb, goal, state)
+    assert {attr for _v, _i, attr in target.reads} == {"arming", "power"}
+    analysis = prepare(kb, target, retrieval, env)
+    [control] = retrieval.controls()
+    choice = choose(analysis, control, set())
+    assert not isinstance(choice, str), choice
+    assert choice.gains.sign == -1.0 and choice.helps_now
+    # the veracity the executed step reads is the negation's: 1 - the least condition
+    v = compile_expr(target.veracity, analysis.library)
+    assert v(env) == pytest.approx(1.0 - min(1.0, arming / 0.5))
+
+
+def test_a_gate_shut_over_an_interval_is_graded_in_the_affordance_it_makes(tmp_path):
+    """case 1: a press moves only with the pressure above 2 bar, (max 0 (- ?p 2)), and
+    the accumulator is at 0. The press's affordance, as the pump's target, is 0 over
+    the whole of [0, 2]: its core with the gate's floor taken off (`open_floors`) still
+    shows each stroke of the pump bringing the opening nearer, so the pump skill helps
+    now and the run goes on (tests/domains/threshold.pug was stuck at cycle 24)."""
+    from pug.learn.target import open_floors
+
+    gate = ast.Call("max", (ast.Num(0.0), ast.Call("-", (ast.Var("p"), ast.Num(2.0)))))
+    ceiling = ast.Call("min", (ast.Num(1.0), ast.Var("o")))
+    assert open_floors(ast.Call("*", (ast.Var("v"), gate, ceiling))) == ast.Call(
+        "*", (ast.Var("v"), ast.Call("-", (ast.Var("p"), ast.Num(2.0))), ceiling)
+    )
+    domain = Path(__file__).parent / "domains" / "threshold.pug"
+    r = CliRunner().invoke(main, ["learn", str(domain), "-o", str(tmp_path / "L.pug")])
+    assert r.exit_code == 0, r.output
+    assert "start (pump-plus-for-valve-plus L1 A1)" in r.output
+
+
+def test_a_balance_against_drift_has_a_floor_from_its_bound(tmp_path):
+    """The spring (tests/domains/spring.pug): where drift changes what the control
+    changes, the executed step can balance it, and near the balance its gain falls
+    toward float noise while the affordance still grades the full step. There the gain
+    must exceed the resolution of ?umax (six significant digits: half a unit of the
+    sixth); where nothing balances the step (the tuner), 0 stays the floor."""
+    from pug.learn.analyse import resolution
+
+    assert resolution(0.6) == 5e-07 and resolution(0.0333333) == 5e-08 and resolution(125.0) == 5e-04
+    out = {}
+    for name in ("spring", "tuner"):
+        path = tmp_path / f"{name}.pug"
+        r = CliRunner().invoke(
+            main, ["learn", str(Path(__file__).parent / "domains" / f"{name}.pug"), "-o", str(path), "-q"]
+        )
+        assert r.exit_code == 0, r.output
+        out[name] = path.read_text()
+    assert "(<= ?gain 5e-07) 0.0)" in out["spring"]  # the hold against the spring, ?umax 0.6
+    assert "(<= ?gain 0.0) 0.0)" in out["spring"]  # the pump: no drift on the water
+    assert "(<= ?gain 0.0) 0.0)" in out["tuner"] and "e-0" not in out["tuner"]

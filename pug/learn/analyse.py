@@ -57,6 +57,9 @@ class Gains:
     full_next: ast.Expr  # the core after a full-effect step
     exec_next: ast.Expr  # the core after the executed step S x M x (1 - V)
     marginal: ast.Expr
+    # drift (a process no control drives) changes what the control changes: the
+    # executed step can balance it, and its gain fall to rounding at the balance
+    balanced: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,6 +78,8 @@ def gains(target: Target, retrieval: Retrieval, control: Control, sign: float) -
         mapping: dict[str, list[ast.Expr]] = {}
         driven = False
         for inst in retrieval.instances:
+            if not inst.controls:
+                drifting.update(var for var, _d in inst.increments)
             if inst.controls and not inst.drives(control):
                 continue  # driven only by other controls, which rest
             ctl = {v: (value if c == control and value is not None else ast.Num(0.0)) for v, c in inst.controls}
@@ -84,9 +89,11 @@ def gains(target: Target, retrieval: Retrieval, control: Control, sign: float) -
         nxt = {v: algebra.fold(ast.Call("+", (ast.Var(v), *ds))) for v, ds in mapping.items()}
         return algebra.substitute(target.core, nxt), driven
 
+    drifting: set[str] = set()
     full, driven = next_core(ast.Num(sign * control.max))
     if not driven:
         return None
+    moved = {var for inst in retrieval.instances if inst.drives(control) for var, _d in inst.increments}
     rest, _ = next_core(None)
     step = ast.Call("*", (ast.Num(sign * control.max), ast.Call("-", (ast.Num(1.0), target.veracity))))
     executed, _ = next_core(step)
@@ -97,6 +104,7 @@ def gains(target: Target, retrieval: Retrieval, control: Control, sign: float) -
         full_next=algebra.fold(full),
         exec_next=algebra.fold(executed),
         marginal=algebra.fold(ast.Call("-", (full, rest))),
+        balanced=bool(moved & drifting),
     )
 
 
@@ -657,3 +665,12 @@ def _round6(x: float) -> float:
     """x to six significant digits, for readable learned knowledge (0.01, not
     0.009999999999999981)."""
     return float(f"{x:.6g}")
+
+
+def resolution(umax: float) -> float:
+    """The smallest gain an affordance graded against ?umax can tell from none: ?umax
+    is kept to six significant digits (`_round6`), so half a unit of its sixth digit
+    (5e-07 for 0.6). Where drift balances the executed step (`Gains.balanced`), a gain
+    at or below this is no help: the step only holds the balance, and approaching it
+    the gain falls geometrically to float noise (docs/learning.md, section 2)."""
+    return float(f"{0.5 * 10.0 ** (math.floor(math.log10(umax)) - 5):.1g}")

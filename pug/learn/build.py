@@ -15,7 +15,7 @@ them) never capture a user's variables. Pure: returns the forms, the caller adds
 from __future__ import annotations
 
 from pug import algebra
-from pug.learn.analyse import Choice
+from pug.learn.analyse import Choice, resolution
 from pug.learn.retrieve import Control, Retrieval
 from pug.learn.target import Target, fresh
 from pug.scope import condition_pattern, free_vars, pattern_vars
@@ -64,11 +64,13 @@ def build(
         ast.Bind(v_best, ast.Call("max", (gain, ast.Call("-", (ast.Var(v_full), now))))),
     )
     umax = ast.Num(choice.umax)
+    # no gain counts below what ?umax can grade where drift can balance the step
+    floor = ast.Num(resolution(choice.umax) if g.balanced else 0.0)
     keep = kept_elements(target, retrieval, g.control)
     veracity = ast.Cond(
         (
             *_one_entity_two_roles(keep, g.control),
-            ast.CondClause(ast.Call("<=", (gain, ast.Num(0.0))), ast.Num(0.0)),
+            ast.CondClause(ast.Call("<=", (gain, floor)), ast.Num(0.0)),
             ast.CondClause(ast.Call(">=", (best, umax)), ast.Num(1.0)),
             ast.CondClause(ast.Sym("t"), ast.Call("/", (best, umax))),
         )

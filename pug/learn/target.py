@@ -47,18 +47,21 @@ def analyse_target(kb: KnowledgeBase, goal: Goal) -> Target:
     concept = kb.concepts.get(goal.predicate)
     if concept is None:
         raise LearningFailure(f"{goal.text()}: no concept defines '{goal.predicate}'")
-    if concept.veracity is None:
+    if concept.veracity is None and not (goal.negated and concept.conditions):
         raise LearningFailure(f"{goal.text()}: concept '{concept.name}' has no :veracity to analyse")
     head_ids = tuple(scope.id_vars(concept.head.get("id")))
     if not head_ids:
         raise LearningFailure(f"{goal.text()}: concept '{concept.name}' has no ^id variables in its head")
-    full = algebra.inline_binds(concept.veracity, concept.binds)
-    core, veracity, functions = _as_functions(
-        kb, concept.name, algebra.graded_core(full, kb.functions), algebra.clip01(full)
-    )
     taken = set()  # T's binds are inlined into its functions, so only element variables stay
     for p in (concept.head, *concept.elements):
         taken |= set(scope.pattern_vars(p))
+    if concept.veracity is None and goal.negated and concept.conditions:
+        return _negated_conjunction(kb, goal, concept, head_ids, taken)
+    full = algebra.inline_binds(concept.veracity, concept.binds)
+    graded = algebra.graded_core(full, kb.functions)
+    if is_affordance(kb, concept):
+        graded = open_floors(graded)
+    core, veracity, functions = _as_functions(kb, concept.name, graded, algebra.clip01(full))
     elements = concept.elements
     if not goal.negated and concept.conditions:
         # the control step S x M x (1 - V) reads the *belief's* V, the least of the own
@@ -86,6 +89,66 @@ def analyse_target(kb: KnowledgeBase, goal: Goal) -> Target:
         taken=frozenset(taken),
         functions=functions,
     )
+
+
+def _negated_conjunction(kb: KnowledgeBase, goal: Goal, concept: ast.Concept, head_ids, taken: set) -> Target:
+    """(not C) for a concept C that is only its :conditions, a conjunction: it holds as
+    soon as one condition fails, so its veracity is 1 - the least of theirs (the
+    belief's, §2.2) and its graded core the SUM of each condition's distance from
+    holding, 1 - core (core for a negated condition): progress on any one of them is
+    progress, where the least of them would be flat while another condition is the
+    lower (an alarm disarmed by degrees beside a sensor that is simply live)."""
+    items = [(p.type, {s.attr: s.value for s in p.slots}) for p in concept.elements]
+    cores, functions = _conditions_veracity(kb, concept.conditions, {}, items, taken, (), graded=True)
+    vs, more = _conditions_veracity(kb, concept.conditions, {}, [(t, dict(sl)) for t, sl in items], set(taken), ())
+    if not cores:
+        raise LearningFailure(f"{goal.text()}: no condition of '{concept.name}' has a veracity to analyse")
+    core = algebra.fold(ast.Call("+", tuple(ast.Call("-", (ast.Num(1.0), c)) for c in cores)))
+    veracity = ast.Call("-", (ast.Num(1.0), vs[0] if len(vs) == 1 else ast.Call("min", tuple(vs))))
+    elements = tuple(ast.Pattern(t, tuple(ast.Slot(a, v) for a, v in sl.items())) for t, sl in items)
+    reads = reads_of(core, elements)
+    if not reads:
+        raise LearningFailure(f"{goal.text()}: the conditions of '{concept.name}' read no attribute")
+    return Target(
+        concept=concept,
+        negated=True,
+        head_ids=head_ids,
+        core=core,
+        veracity=veracity,
+        elements=elements,
+        reads=tuple((v, i, a) for v, (i, a) in sorted(reads.items())),
+        taken=frozenset(taken),
+        functions=tuple(dict.fromkeys((*functions, *more))),
+    )
+
+
+def is_affordance(kb: KnowledgeBase, concept: ast.Concept) -> bool:
+    """Whether `concept` is a skill's affordance (``affords-SKILL``, named in that skill's
+    :conditions), learned now or loaded from a learned file."""
+    skill = kb.skills.get(concept.name.removeprefix("affords-"))
+    return (
+        concept.name.startswith("affords-")
+        and skill is not None
+        and any(isinstance(c, ast.Pattern) and c.type == concept.name for c in skill.conditions)
+    )
+
+
+def open_floors(e: ast.Expr) -> ast.Expr:
+    """An affordance's core with every floor of its gates taken off: ``(max 0 (- ?p 2))``,
+    a press that moves only above 2 bar, becomes ``(- ?p 2)``. Its core is then graded
+    where the gate is shut, so a step toward the gate's opening counts as progress
+    (§4.4's recursion would otherwise find the pump's affordance 0 over the whole
+    interval below 2, and stall). Calls are left alone: the veracity functions it reads
+    (1 - V of the executed step) keep their clips, and so do ceilings (``min``): past
+    saturation nothing more is gained."""
+    match e:
+        case ast.Call(op="max", args=args) if len(args) == 2 and sum(algebra.is_constant(a) for a in args) == 1:
+            return open_floors(next(a for a in args if not algebra.is_constant(a)))
+        case ast.Call(op=op, args=args):
+            return ast.Call(op, tuple(open_floors(a) for a in args))
+        case ast.Cond(clauses=cs):
+            return ast.Cond(tuple(ast.CondClause(open_floors(c.test), open_floors(c.value)) for c in cs))
+    return e
 
 
 def reads_of(core: ast.Expr, elements) -> dict[str, tuple[int, str]]:
@@ -120,13 +183,17 @@ def _as_functions(kb: KnowledgeBase, name: str, core: ast.Expr, veracity: ast.Ex
     return calls[0], calls[1], tuple(new)
 
 
-def _conditions_veracity(kb: KnowledgeBase, conditions, names: dict, items: list, taken: set, seen: tuple):
+def _conditions_veracity(
+    kb: KnowledgeBase, conditions, names: dict, items: list, taken: set, seen: tuple, *, graded: bool = False
+):
     """The veracities of a concept's :conditions as expressions over the target's
     elements `items` (type, attribute -> value), which gain the slots they read
     (``^temperature ?c`` on the tub); `names` maps the concept's variables to the
     target's. A condition whose entities are not the target's own elements (it would
     need a join of its own) or that is a percept pattern is left out: it holds, or
-    not, whenever the belief does. Returns (expressions, new functions)."""
+    not, whenever the belief does. `graded`: each condition's graded core instead of
+    its clipped veracity (a negated condition's is 1 - core). Returns (expressions,
+    new functions)."""
     parts: list[ast.Expr] = []
     functions: list[ast.Function] = []
     for cond in conditions:
@@ -142,10 +209,10 @@ def _conditions_veracity(kb: KnowledgeBase, conditions, names: dict, items: list
         own: list[ast.Expr] = []
         if cc.veracity is not None:
             full = algebra.inline_binds(cc.veracity, cc.binds)
-            _core, v, new = _as_functions(kb, cc.name, algebra.graded_core(full, kb.functions), algebra.clip01(full))
-            own.append(algebra.substitute(v, mine))
-            functions += [f for f in new if f.name.endswith("-v")]
-        deeper, new = _conditions_veracity(kb, cc.conditions, mine, trial, taken, (*seen, cc.name))
+            core, v, new = _as_functions(kb, cc.name, algebra.graded_core(full, kb.functions), algebra.clip01(full))
+            own.append(algebra.substitute(core if graded else v, mine))
+            functions += [f for f in new if graded or f.name.endswith("-v")]
+        deeper, new = _conditions_veracity(kb, cc.conditions, mine, trial, taken, (*seen, cc.name), graded=graded)
         own += deeper
         functions += new
         if not own:
