@@ -33,6 +33,7 @@ class KnowledgeBase:
     learned: list[ast.Concept | ast.Skill] = field(default_factory=list)  # in order learned
     version: int = 0  # bumped on every change, so compiled caches know when to refresh
     _motive_heads: dict = field(default_factory=dict, repr=False)  # head -> motive, for duplicates
+    _content: tuple | None = field(default=None, repr=False)  # (version, Content) of content_key()
 
     def add(self, form: ast.Form) -> None:
         """Add one form to its table (pug/syntax/forms.py); raises PugError on a duplicate
@@ -70,11 +71,19 @@ class KnowledgeBase:
             **tables,
             files=list(self.files),
             knowledge_files=list(self.knowledge_files),
-            sources=self.sources,
+            sources=dict(self.sources),  # a fork's learned texts are its own
             learned=list(self.learned),
             version=self.version,
             _motive_heads=dict(self._motive_heads),
+            _content=(self.version, self.content_key()),  # the same forms: the same key
         )
+
+    def content_key(self) -> Content:
+        """What this knowledge holds, as a key for caches of what is computed from it
+        alone (pug/learn/cache.py); worked out once per version."""
+        if self._content is None or self._content[0] != self.version:
+            self._content = (self.version, Content(self))
+        return self._content[1]
 
     def learn(self, form: ast.Concept | ast.Skill) -> ast.Concept | ast.Skill:
         """Add a learned form, positioned in its own printed text: a fault inside it at run
@@ -119,3 +128,36 @@ class KnowledgeBase:
                 if pattern is not None and pattern.type == predicate:
                     out.append(skill)
         return out
+
+
+class Content:
+    """The forms of a knowledge base as one key. Loaded forms count by identity (they
+    are immutable and this key holds them, so their identities cannot be reused while
+    it lives): forks of one loaded knowledge base share them. Learned forms count by
+    value, since each sweep instance learns its own copies of the same forms (a form's
+    span and provenance comment take no part in its equality)."""
+
+    __slots__ = ("_forms", "_ids", "_learned", "_hash")
+
+    def __init__(self, kb: KnowledgeBase) -> None:
+        learned = {id(f) for f in kb.learned}
+        forms = []
+        for name in TABLES:
+            table = getattr(kb, name)
+            forms.extend(f for f in (table.values() if isinstance(table, dict) else table) if id(f) not in learned)
+            forms.append(name)  # the tables' boundaries
+        self._forms = tuple(forms)
+        self._ids = tuple(map(id, forms))
+        self._learned = tuple(kb.learned)
+        self._hash = hash((self._ids, self._learned))
+
+    def __hash__(self) -> int:
+        return self._hash
+
+    def __eq__(self, other: object) -> bool:
+        return self is other or (
+            isinstance(other, Content)
+            and self._hash == other._hash
+            and self._ids == other._ids
+            and self._learned == other._learned
+        )

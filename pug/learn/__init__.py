@@ -25,6 +25,7 @@ import dataclasses
 
 from pug import scope
 from pug.beliefs import BeliefState, CPattern
+from pug.learn import cache
 from pug.learn.analyse import EPS, Analysis, Choice, choose, gain_now, prepare
 from pug.learn.build import build, element_id, kept_elements, skill_name, unique
 from pug.learn.chain import Chain, settle
@@ -93,9 +94,9 @@ class Learner:
             self.kb.learn(concept)
             self.kb.learn(skill)
             for kind, form in (("concept", concept), ("skill", skill)):
-                # a concept's source carries the functions it introduced, so it reads alone
-                extra = [print_form(f) for f in functions] if kind == "concept" else []
                 if self.trace:
+                    # a concept's source carries the functions it introduced, so it reads alone
+                    extra = [print_form(f) for f in functions] if kind == "concept" else []
                     self.trace.emit(
                         "learned",
                         cycle=cycle,
@@ -163,7 +164,14 @@ class Learner:
     def _analysed(self, goal: Goal) -> tuple[Target, Retrieval, Chain | None]:
         """Stages 1 and 2 for a goal: its target and the processes that change what it
         reads, judged at a chain's rest point, or looking further ahead through a chain
-        when no control changes what it reads."""
+        when no control changes what it reads. They read only the knowledge (concepts,
+        functions, processes, controls), so they are kept by it (`cache`), failures too."""
+        outcome = _ANALYSED.get((self.kb.content_key(), goal), lambda: _or_failure(self._analyse, goal))
+        if isinstance(outcome, LearningFailure):
+            raise LearningFailure(str(outcome))
+        return outcome
+
+    def _analyse(self, goal: Goal) -> tuple[Target, Retrieval, Chain | None]:
         target = analyse_target(self.kb, goal)
         retrieval = retrieve(self.kb, target, goal.text())
         # a chain whose level a rate moves: judge the target where the level comes to rest
@@ -211,6 +219,17 @@ class Learner:
         skill, concept = build(target, retrieval, choice, name, concept_name)
         _check(self.kb, target.functions, skill, concept)
         return skill, concept
+
+
+_ANALYSED = cache.cache()
+
+
+def _or_failure(stage, *args):
+    """stage(*args), or the LearningFailure it raised (kept like a result)."""
+    try:
+        return stage(*args)
+    except LearningFailure as exc:
+        return exc
 
 
 def _here(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal: Goal, state: BeliefState):

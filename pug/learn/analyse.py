@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from pug import algebra
 from pug.errors import PugError
 from pug.expr import FunctionLibrary, compile_expr
-from pug.learn import interval
+from pug.learn import cache, interval
 from pug.learn.retrieve import Control, Retrieval
 from pug.learn.target import Target
 from pug.memory import KnowledgeBase
@@ -328,7 +328,17 @@ def changeable(kb: KnowledgeBase, library: FunctionLibrary):
     (at a rate that does not read the attribute), the steps it takes with the control at
     either extreme and every other control at rest, with the (type, attribute) each of
     their variables reads; and the values where an increment that reads only its own
-    attribute vanishes."""
+    attribute vanishes. A function of the knowledge alone, so kept by it (`cache`);
+    read only."""
+    # the library adds only the target's own functions, which no process calls
+    return _CHANGEABLE.get(kb.content_key(), lambda: _changeable(kb, library))
+
+
+_CHANGEABLE = cache.cache()
+_LANDMARKS = cache.cache()
+
+
+def _changeable(kb: KnowledgeBase, library: FunctionLibrary):
     changeable: set[tuple[str, str]] = set()
     free: dict[tuple[str, str], list[tuple[ast.Expr, dict[str, tuple[str, str]]]]] = {}
     roots: dict[tuple[str, str], list[float]] = {}
@@ -411,7 +421,14 @@ def _linear_root(expr: ast.Expr, var: str | None, library: FunctionLibrary) -> f
 
 def _landmarks(concept: ast.Concept, library: FunctionLibrary) -> dict[str, list[float | str]]:
     """What the concept's veracity (through its binds and the user functions it calls)
-    compares a variable with: constants, and other variables (a set-point), by name."""
+    compares a variable with: constants, and other variables (a set-point), by name.
+    Kept by the concept and the functions it calls (`cache`); read only."""
+    reads = (concept.veracity, *(b.expr for b in concept.binds)) if concept.veracity is not None else ()
+    key = (concept, tuple(interval.functions_read(e, library) for e in reads))
+    return _LANDMARKS.get(key, lambda: _landmarks_of(concept, library))
+
+
+def _landmarks_of(concept: ast.Concept, library: FunctionLibrary) -> dict[str, list[float | str]]:
     out: dict[str, list[float | str]] = {}
     expr = algebra.inline_binds(concept.veracity, concept.binds) if concept.veracity is not None else None
 

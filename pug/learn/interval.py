@@ -109,7 +109,8 @@ def mul(a: Interval, b: Interval) -> Interval:
     a0, a1 = a
     b0, b1 = b
     if a0 >= 0.0 and b0 >= 0.0 and a1 < INF and b1 < INF:
-        return _out(a0 * b0, a1 * b1)
+        lo, hi = a0 * b0, a1 * b1  # _out inlined: the commonest product
+        return (_DOWN(lo, -INF), _UP(hi, INF)) if lo <= hi else WHOLE
     if b0 == b1 and -INF < b0 < INF:  # times a number
         if b0 >= 0.0:
             return _out(_m(a0, b0), _m(a1, b0))
@@ -464,6 +465,11 @@ def _numeric(op: str, args: list[Node]) -> Node:
         return one
     if len(args) == 2:
         a, b = args
+        pair = _PAIRS.get(op)  # the loop over arguments unrolled, the same operations
+        if pair is None:
+
+            def pair(x, y):
+                return fn((x, y))
 
         def two(env):
             x, y = a(env), b(env)
@@ -475,7 +481,7 @@ def _numeric(op: str, args: list[Node]) -> Node:
                 y = _as_number(y)
                 if y is None:
                     return _NOTHING
-            return fn((x, y))
+            return pair(x, y)
 
         return two
 
@@ -530,13 +536,13 @@ def _gmul(g: Grad, k: Interval) -> Grad:
         if c == 0.0 and -INF < k[0]:
             return (ZERO,) * len(g)
         if c >= 0.0:
-            return tuple(_out(_m(lo, c), _m(hi, c)) for lo, hi in g)
-        return tuple(_out(_m(hi, c), _m(lo, c)) for lo, hi in g)
-    return tuple(mul(x, k) for x in g)
+            return tuple([_out(_m(lo, c), _m(hi, c)) for lo, hi in g])
+        return tuple([_out(_m(hi, c), _m(lo, c)) for lo, hi in g])
+    return tuple([mul(x, k) for x in g])
 
 
 def _gneg(g: Grad) -> Grad:
-    return g if not g else tuple((-hi, -lo) for lo, hi in g)
+    return g if not g else tuple([(-hi, -lo) for lo, hi in g])
 
 
 def _minus(vals):
@@ -578,6 +584,25 @@ def _divide(vals):
 
 
 _ARITH = {"+": _plus, "-": _minus, "*": _times, "/": _divide}
+
+
+# the same with two arguments, unrolled: most calls have two, and this is the hot path
+
+
+def _plus2(x, y):
+    return add(x[0], y[0]), _gsum(x[1], y[1])
+
+
+def _minus2(x, y):
+    return sub(x[0], y[0]), _gsum(x[1], _gneg(y[1]))
+
+
+def _times2(x, y):
+    (a, ga), (b, gb) = x, y
+    return mul(a, b), _gsum(_gmul(ga, b), _gmul(gb, a))
+
+
+_PAIRS = {"+": _plus2, "-": _minus2, "*": _times2}
 
 
 def _extreme(vals, is_max: bool):
