@@ -74,10 +74,12 @@ def _run_options(fn):
     return fn
 
 
-BUNDLED = (("knowledge bases", "kb", ""), ("scenarios", "scenarios", ""), ("families", "scenarios", "families"))
+BUNDLED = (("kb", "kb", ""), ("scenario", "scenarios", ""), ("family", "scenarios", "families"))  # kind, folder
 
 
-def _execute(scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, quiet, verbose, story_to=None):
+def _execute(
+    scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, quiet, verbose, story_to=None, on_fault=None
+):
     from pug.report import Reporter, make_console
     from pug.session import DEFAULT_SCENARIO, bundled, make_session
 
@@ -108,7 +110,12 @@ def _execute(scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, qu
         session = make_session(
             path, kb_paths, learn=not no_learn, max_cycles=max_cycles, bus=bus, scenario_name=scenario_name
         )
-        result = session.agent.run()
+        try:
+            result = session.agent.run()
+        except PugError as exc:  # a fault in an expression: point at text the user can read
+            from pug.learn.output import locate_fault
+
+            raise locate_fault(exc, session.kb, on_fault(session) if on_fault else None) from None
     finally:
         if trace is not None:
             trace.close()
@@ -158,7 +165,18 @@ def learn(scenario, output, force, kb_paths, trace_path, plot_path, no_learn, ma
         raise PugError(None, f"cannot write {output}: no such directory {Path(output).parent}")
     # without -o, stdout holds only the learned .pug text: the story goes to stderr
     story = None if output else sys.stderr
-    session, result = _execute(scenario, kb_paths, trace_path, plot_path, False, max_cycles, quiet, verbose, story)
+
+    def keep_learned(session):
+        """On a fault, the knowledge learned so far is written, so the error can point into it."""
+        try:
+            return (output, *write_learned(session, Path(output), force=force))
+        except PugError:
+            return None  # e.g. a hand-written OUTPUT: left alone, the fault shown with its own text
+
+    fault = keep_learned if output else None
+    session, result = _execute(
+        scenario, kb_paths, trace_path, plot_path, False, max_cycles, quiet, verbose, story, on_fault=fault
+    )
     if output:
         write_learned(session, Path(output), force=force)
         skills, concepts = len(result.learned_skills), len(result.learned_concepts)
@@ -262,11 +280,11 @@ def sweep(family, count, seed, workers, scheduler, output, kb_paths, no_learn, m
     2 bad input or usage.
     """
     import os
+    import signal
 
     family = resolve(family, "scenarios", "families")
 
     from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
     from rich.table import Table
 
     from pug import sweep as sweeping
@@ -279,12 +297,34 @@ def sweep(family, count, seed, workers, scheduler, output, kb_paths, no_learn, m
     spec = sweeping.Spec(str(family), tuple(resolve(k, "kb") for k in kb_paths), seed, not no_learn, max_cycles)
     workers = workers or os.cpu_count() or 1
     console = Console(highlight=False)
-    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
-    with Progress(*columns, console=console, disable=quiet, transient=False) as bar:
-        task = bar.add_task(f"sweep {Path(family).name}", total=count)
-        rows = sweeping.sweep(
-            spec, count, workers=workers, scheduler=scheduler, progress=lambda k: bar.advance(task, k)
+    log = sweeping.RowLog(Path(output)) if output else None
+
+    def terminated(_signum, _frame):
+        raise sweeping.Terminated
+
+    previous = signal.signal(signal.SIGTERM, terminated)
+    try:
+        with _SweepProgress(f"sweep {Path(family).name}", count, quiet) as progress:
+
+            def done(got: list[dict]) -> None:
+                if log is not None:
+                    log.add(got)
+                progress(got)
+
+            rows = sweeping.sweep(spec, count, workers=workers, scheduler=scheduler, progress=done)
+    except sweeping.Stopped as stop:
+        if log is not None:
+            log.close()
+            sweeping.write_results(spec, stop.rows, Path(output))
+        kept = f"; their rows are in {Path(output) / 'results.csv'}" if output else " (no -o: nothing kept)"
+        click.echo(
+            f"pug: sweep stopped by {stop.signal_name} after {len(stop.rows)} of {count} instances{kept}", err=True
         )
+        sys.exit(128 + (signal.SIGINT if stop.signal_name == "SIGINT" else signal.SIGTERM))
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        if log is not None:
+            log.close()
     stats = sweeping.summary(rows)
     written = sweeping.write_results(spec, rows, Path(output)) if output else []
     if not quiet:
@@ -319,21 +359,69 @@ def sweep(family, count, seed, workers, scheduler, output, kb_paths, no_learn, m
     sys.exit(EXIT_OK if stats["achieved"] == stats["instances"] and not stats["with_collisions"] else EXIT_NOT_ACHIEVED)
 
 
+class _SweepProgress:
+    """A sweep's progress on stderr, leaving stdout to the results table: a live bar on
+    a terminal, else one plain line a chunk (a log file gets lines, not bar redraws)."""
+
+    def __init__(self, what: str, total: int, quiet: bool) -> None:
+        import time
+
+        self.what, self.total, self.quiet = what, total, quiet
+        self.done = self.achieved = self.collided = 0
+        self.start = time.perf_counter()
+        self.bar = None
+        if not quiet and sys.stderr.isatty():
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
+            self.bar = Progress(*columns, console=Console(stderr=True, highlight=False))
+            self.task = self.bar.add_task(what, total=total)
+
+    def __enter__(self):
+        if self.bar is not None:
+            self.bar.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+
+    def __call__(self, rows: list[dict]) -> None:
+        import time
+
+        self.done += len(rows)
+        self.achieved += sum(1 for r in rows if r["achieved"])
+        self.collided += sum(1 for r in rows if r["collisions"])
+        if self.bar is not None:
+            self.bar.advance(self.task, len(rows))
+        elif not self.quiet:
+            elapsed = time.perf_counter() - self.start
+            click.echo(
+                f"{self.what}: {self.done}/{self.total} instances, {self.achieved} achieved, "
+                f"{self.collided} with collisions, {elapsed:.1f} s",
+                err=True,
+            )
+
+
 @main.command(name="list")
-def list_bundled() -> None:
-    """The bundled knowledge bases, scenarios and families; a scenario's name runs it
-    (`pug run approach`).
+@click.option("--paths", is_flag=True, help="Give each file's include name (pug:...) and path, not its description.")
+def list_bundled(paths) -> None:
+    """The bundled knowledge bases, scenarios and families, a line each: the name (as
+    `pug run approach`, `--kb rover-skills` or `pug sweep obstacles` take it), what it
+    is (kb, scenario or family), and what it holds (--paths: where it is).
 
     \b
     Exit status: 0.
     """
-    from pug.resources import bundled
+    from pug.resources import bundled, stable_name
 
-    for title, folder, sub in BUNDLED:
+    for kind, folder, sub in BUNDLED:
         where = f"{folder}/{sub}" if sub else folder
-        click.echo(f"{title} ({where}/):")
         for name in bundled_names(folder, sub):
-            click.echo(f"  {name:<20} {_summary(bundled(f'{where}/{name}.pug'))}".rstrip())
+            path = bundled(f"{where}/{name}.pug")
+            about = f"{stable_name(path)}  {path}" if paths else _summary(path)
+            click.echo(f"{name:<20} {kind:<9} {about}".rstrip())
 
 
 def _summary(path: Path, width: int = 76) -> str:

@@ -32,11 +32,12 @@ class PugError(Exception):
 
     severity = "error"
 
-    def __init__(self, span: Span | None, message: str, *, source: str | None = None) -> None:
+    def __init__(self, span: Span | None, message: str, *, source: str | None = None, note: str = "") -> None:
         super().__init__(message)
         self.span = span
         self.message = message
         self.source = source  # the file's text, when already in memory
+        self.note = note  # lines printed after the caret (e.g. a learned form's whole text)
 
     def render(self, sources: dict[str, str] | None = None) -> str:
         if self.span is None:  # no .pug text to point into: one plain line (CONTRACT §2)
@@ -48,6 +49,8 @@ class PugError(Exception):
         if text is not None and self.span is not None:
             lines.append(f"  {text}")
             lines.append("  " + " " * (self.span.column - 1) + "^")
+        if self.note:
+            lines.append(self.note)
         return "\n".join(lines)
 
     def _source_line(self) -> str | None:

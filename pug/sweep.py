@@ -10,12 +10,14 @@ loads the family's knowledge once and forks it for every instance.
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import math
+import multiprocessing
+import signal
 import time
 from collections import Counter
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -142,32 +144,67 @@ def chunks(n: int, workers: int) -> list[list[int]]:
     return [list(range(k, min(n, k + size))) for k in range(0, n, size)]
 
 
+class Stopped(Exception):
+    """A sweep stopped by a signal (Ctrl-C, SIGTERM) before every instance ran: the rows
+    of the instances that finished, in instance order."""
+
+    def __init__(self, rows: list[dict], signal_name: str) -> None:
+        super().__init__(f"stopped by {signal_name}")
+        self.rows = rows
+        self.signal_name = signal_name
+
+
+class Terminated(BaseException):
+    """Raised by the SIGTERM handler the CLI installs: a BaseException, like
+    KeyboardInterrupt, so no `except Exception` inside an instance swallows it."""
+
+
+def _ignore_interrupts() -> None:
+    # a worker leaves Ctrl-C (sent to the whole process group) to the parent, which
+    # stops the pool and keeps the rows finished so far; no worker prints a traceback
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the parent's handler: terminate() ends it quietly
+
+
 def sweep(
-    spec: Spec, n: int, *, workers: int = 1, scheduler: str | None = None, progress: Callable[[int], None] | None = None
+    spec: Spec,
+    n: int,
+    *,
+    workers: int = 1,
+    scheduler: str | None = None,
+    progress: Callable[[list[dict]], None] | None = None,
 ) -> list[dict]:
-    """Rows for instances 0..n-1, in order."""
+    """Rows for instances 0..n-1, in order; `progress` gets each chunk's rows as it
+    finishes. Interrupted (KeyboardInterrupt, Terminated), it stops the workers and
+    raises Stopped with the rows finished so far."""
     _load(spec)  # report a bad family here, not from inside a worker
     parts = chunks(n, workers)
     rows: list[dict] = []
-    if scheduler:
-        rows = _on_dask(spec, parts, scheduler, progress)
-    elif workers <= 1:
-        for part in parts:
-            rows.extend(run_chunk(spec, part))
-            if progress:
-                progress(len(part))
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = [pool.submit(run_chunk, spec, part) for part in parts]
-            for f in as_completed(futures):
-                got = f.result()
-                rows.extend(got)
-                if progress:
-                    progress(len(got))
+
+    def done(got: list[dict]) -> None:
+        rows.extend(got)
+        if progress:
+            progress(got)
+
+    try:
+        if scheduler:
+            _on_dask(spec, parts, scheduler, done)
+        elif workers <= 1:
+            for part in parts:
+                done(run_chunk(spec, part))
+        else:
+            with multiprocessing.Pool(workers, initializer=_ignore_interrupts) as pool:
+                # terminate() on leaving the block (also on an interrupt) stops every worker
+                for got in pool.imap_unordered(functools.partial(run_chunk, spec), parts):
+                    done(got)
+    except KeyboardInterrupt:
+        raise Stopped(sorted(rows, key=lambda r: r["instance"]), "SIGINT") from None
+    except Terminated:
+        raise Stopped(sorted(rows, key=lambda r: r["instance"]), "SIGTERM") from None
     return sorted(rows, key=lambda r: r["instance"])
 
 
-def _on_dask(spec: Spec, parts, address: str, progress) -> list[dict]:
+def _on_dask(spec: Spec, parts, address: str, done: Callable[[list[dict]], None]) -> None:
     try:
         from dask.distributed import Client
         from dask.distributed import as_completed as dask_completed
@@ -177,17 +214,14 @@ def _on_dask(spec: Spec, parts, address: str, progress) -> list[dict]:
         client = Client(address, timeout=10)
     except (OSError, TimeoutError) as exc:
         raise PugError(None, f"cannot reach the dask scheduler at {address}: {exc}") from None
-    rows: list[dict] = []
+    futures = []
     try:
         futures = client.map(run_chunk, [spec] * len(parts), parts, pure=False)
         for f in dask_completed(futures):
-            got = f.result()
-            rows.extend(got)
-            if progress:
-                progress(len(got))
+            done(f.result())
     finally:
+        client.cancel(futures)  # an interrupted sweep leaves nothing running on the cluster
         client.close()
-    return rows
 
 
 # ---------------------------------------------------------------- output
@@ -238,6 +272,23 @@ def summary(rows: list[dict]) -> dict:
         "slowest": max(rows, key=lambda r: r["cpu_s"])["seed"] if rows else None,
         "slowest_cpu_s": cpus[-1] if cpus else 0.0,
     }
+
+
+class RowLog:
+    """results.jsonl filled as chunks finish (each line flushed), so the rows run so far
+    outlive a sweep that is killed; `write_results` rewrites it in instance order."""
+
+    def __init__(self, out: Path) -> None:
+        out.mkdir(parents=True, exist_ok=True)
+        self._fh = open(out / "results.jsonl", "w", encoding="utf-8")  # noqa: SIM115 (closed by close())
+
+    def add(self, rows: list[dict]) -> None:
+        for r in rows:
+            self._fh.write(json.dumps(r) + "\n")
+        self._fh.flush()
+
+    def close(self) -> None:
+        self._fh.close()
 
 
 def write_results(spec: Spec, rows: list[dict], out: Path) -> list[Path]:

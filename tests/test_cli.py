@@ -14,14 +14,22 @@ from conftest import SCENARIOS
 from pug.cli import main
 
 
-def test_list_names_every_bundled_file(pug_cli):
+def test_list_names_every_bundled_file_with_its_kind_and_what_it_is(pug_cli):
+    """A line a file: name (what run/--kb/sweep take), kind, then a description or, with
+    --paths, the include name and the path; nothing else, so `cut -d' ' -f1` gives names."""
     ran = pug_cli("list")
-    assert ran.code == 0
-    for folder, pattern in (("kb", "*.pug"), ("scenarios", "*.pug"), ("scenarios/families", "*.pug")):
-        root = SCENARIOS.parent / folder
-        for path in root.glob(pattern):
-            assert re.search(rf"^  {re.escape(path.stem)}\s", ran.stdout, re.M), path
-    assert "scenarios (scenarios/):" in ran.stdout and "families (scenarios/families/):" in ran.stdout
+    paths = pug_cli("list", "--paths")
+    assert ran.code == 0 and paths.code == 0
+    rows = [line.split(None, 2) for line in ran.stdout.splitlines()]
+    where = {(r[0], r[1]): r[2:] for r in (line.split() for line in paths.stdout.splitlines())}
+    expected = set()
+    for folder, kind in (("kb", "kb"), ("scenarios", "scenario"), ("scenarios/families", "family")):
+        for path in (SCENARIOS.parent / folder).glob("*.pug"):
+            expected.add((path.stem, kind))
+            assert where[(path.stem, kind)] == [f"pug:{folder}/{path.name}", str(path)]
+    assert {(r[0], r[1]) for r in rows} == expected and len(rows) == len(expected)
+    assert all(len(r) == 3 and r[2] for r in rows)  # every bundled file says what it is
+    assert ["approach", "scenario", "§5.2: the robot faces the target O1 at distance 3.0 and angle 0."] in rows
 
 
 def test_a_bundled_scenario_runs_by_name(pug_cli, tmp_path, monkeypatch):
@@ -182,3 +190,49 @@ def test_check_and_kb_take_bundled_names(pug_cli, tmp_path, monkeypatch):
     assert ran.code == 0, ran.stderr
     ran = pug_cli("check", "rover-skils")
     assert ran.code == 2 and "bundled knowledge file" in ran.stderr and "rover-skills" in ran.stderr, ran.stderr
+
+
+TANK = """\
+;;; a tank drained toward low, whose veracity divides by the level (0 one full step on)
+(control tank ^drain :max 2.0)
+(concept (low ^id ?t)
+  :elements ((tank ^id ?t ^level ?l))
+  :veracity (min 1.0 (/ 0.5 ?l)))
+(process (draining ?t)
+  :elements ((tank ^id ?t ^drain ?u))
+  :changes ((tank ^id ?t ^level (- 0.0 ?u))))
+(scenario drain :world process
+  :entities ((tank ^id T1 ^level 2.0 ^drain 0.0))
+  :goals ((low ^id T1)))
+"""
+
+
+def test_a_fault_inside_a_learned_function_points_at_text_the_user_can_read(pug_cli, tmp_path, monkeypatch):
+    """With -o, what was learned is written and the error points into that file; to
+    stdout, the learned form is shown whole; reloaded, the file's own line is shown."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "tank.pug").write_text(TANK, encoding="utf-8")
+    ran = pug_cli("learn", "tank.pug", "-o", "l.pug", "-q")
+    assert ran.code == 2 and "Traceback" not in ran.stderr
+    first, source, caret = ran.stderr.splitlines()[:3]
+    match = re.match(
+        r"l\.pug:(\d+):(\d+): error: division by zero \(with \?l=0\), in the learned function \*low", first
+    )
+    assert match, ran.stderr
+    line, col = int(match[1]), int(match[2])
+    written = (tmp_path / "l.pug").read_text(encoding="utf-8").splitlines()
+    assert source == "  " + written[line - 1] and written[line - 1][col - 1 :].startswith("(/ 0.5 ?l)")
+    assert caret == "  " + " " * (col - 1) + "^"
+
+    ran = pug_cli("learn", "tank.pug", "-q")
+    assert ran.code == 2 and ran.stdout == ""
+    lines = ran.stderr.splitlines()
+    assert lines[0].startswith("learned function *low:2:3: error: division by zero")
+    assert lines[1] == "    (/ 0.5 ?l))" and lines[3:] == [
+        "  the learned function *low, learned in this run:",
+        "    (function *low (?l)",
+        "      (/ 0.5 ?l))",
+    ]
+
+    ran = pug_cli("run", "tank.pug", "--kb", "l.pug", "--no-learn", "-q")
+    assert ran.code == 2 and ran.stderr.startswith(f"l.pug:{line}:{col}: error: division by zero")

@@ -237,3 +237,55 @@ def test_sweep_summary_counts_failures_by_cause():
         row(False, "stuck: controls cancel — R1 ^turn-rate: (c R1 T) +1 and (d R1 B2) -1 cancel since cycle 9"),
     ]
     assert summary(rows)["causes"] == {"stuck: controls cancel": 2, "collision": 1, "cycle limit": 1}
+
+
+def test_progress_goes_to_stderr_a_line_a_chunk_when_it_is_not_a_terminal(tmp_path):
+    r = CliRunner().invoke(main, ["sweep", "approach", "--n", "3", "--workers", "1", "-o", str(tmp_path / "o")])
+    assert r.exit_code == 0, r.output
+    lines = r.stderr.splitlines()
+    assert [line.split(",")[0] for line in lines] == [f"sweep approach.pug: {k}/3 instances" for k in (1, 2, 3)]
+    assert "3 achieved, 0 with collisions" in lines[-1]
+    assert "achieved" in r.stdout and "sweep approach.pug:" not in r.stdout  # the table alone on stdout
+    assert CliRunner().invoke(main, ["sweep", "approach", "--n", "2", "--workers", "1", "-q"]).stderr == ""
+
+
+@pytest.mark.parametrize("signame", ["SIGINT", "SIGTERM"])
+def test_a_stopped_sweep_keeps_the_rows_finished_so_far_and_says_so_in_one_line(tmp_path, signame):
+    """Ctrl-C (SIGINT to the whole process group, workers included) or SIGTERM: the
+    instances that finished are in results.jsonl/.csv, in order; one line, no traceback."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pug.cli", "sweep", "approach", "--n", "500", "--workers", "2", "-o", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, as a terminal's foreground job has
+    )
+    log = out / "results.jsonl"
+    deadline = time.monotonic() + 120
+    while not (log.exists() and log.read_text().count("\n") >= 2) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    sig = getattr(signal, signame)
+    if sig == signal.SIGINT:
+        os.killpg(proc.pid, sig)  # as Ctrl-C does
+    else:
+        proc.send_signal(sig)
+    _stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + sig, stderr
+    assert "Traceback" not in stderr
+    last = stderr.strip().splitlines()[-1]
+    kept = int(last.split(" after ")[1].split(" of ")[0])
+    assert last == (
+        f"pug: sweep stopped by {signame} after {kept} of 500 instances; their rows are in {out / 'results.csv'}"
+    )
+    assert 2 <= kept < 500
+    rows = [json.loads(line) for line in log.read_text().splitlines()]
+    assert [r["instance"] for r in rows] == sorted(r["instance"] for r in rows) and len(rows) == kept
+    with open(out / "results.csv") as fh:
+        assert len(list(csv.DictReader(fh))) == kept

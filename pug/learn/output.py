@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pug.errors import PugError, Span
+from pug.errors import PugError, PugErrors, Span
 from pug.resources import include_path, stable_name
 from pug.syntax import ast
 from pug.syntax.loader import parse_file
@@ -15,6 +15,11 @@ HEADER = ";;; Knowledge learned by pug (pug learn). Edit freely; reload with --k
 
 
 def learned_source(session, out_path: Path | None) -> str:
+    """Every learned form as .pug text (`learned_text` without the positions)."""
+    return learned_text(session, out_path)[0]
+
+
+def learned_text(session, out_path: Path | None) -> tuple[str, dict[str, int]]:
     """Every learned form as .pug, after includes of the knowledge it builds on.
 
     Every loaded file that defines knowledge is included, whether named on the command
@@ -25,7 +30,10 @@ def learned_source(session, out_path: Path | None) -> str:
     (``pug:kb/rover.pug``), any other relative to the output file's folder (the current
     directory for stdout). When the output file is itself one of
     the loaded knowledge files (``--kb L.pug -o L.pug``), its forms are kept ahead of
-    the new ones instead of being included, so nothing it held is lost."""
+    the new ones instead of being included, so nothing it held is lost.
+
+    Also returns where each learned form starts in the text: its own printed text's
+    name (the "file" of its spans, ``learned function *T``) -> line."""
     kb = session.kb
     base = Path(out_path).resolve().parent if out_path is not None else Path.cwd()
     me = Path(out_path).resolve() if out_path is not None else None
@@ -39,15 +47,21 @@ def learned_source(session, out_path: Path | None) -> str:
             kept = [f for f in parse_file(real)[0].forms if not isinstance(f, ast.Include)]
             continue
         lines.append(print_form(ast.Include(include_path(real, base))))
-    text = "\n".join(lines) + "\n"
-    forms = [*kept, *kb.learned]
-    if forms:
-        text += "\n" + "\n\n".join(print_form(f) for f in forms) + "\n"
-    return text
+    parts = ["\n".join(lines) + "\n"]
+    starts: dict[str, int] = {}
+    line = parts[0].count("\n") + 2  # after the includes and one blank line
+    for form in [*kept, *kb.learned]:
+        printed = print_form(form)
+        if form.span is not None and form.span.file not in kb.files:  # a learned form's own text
+            starts[form.span.file] = line
+        parts.append(printed + "\n")
+        line += printed.count("\n") + 2
+    return "\n".join(parts), starts
 
 
-def write_learned(session, path: Path, *, force: bool = False) -> None:
-    """Write atomically; refuse to replace a file pug did not write, unless forced."""
+def write_learned(session, path: Path, *, force: bool = False) -> tuple[str, dict[str, int]]:
+    """Write atomically; refuse to replace a file pug did not write, unless forced.
+    Returns the text written and where each learned form starts (`learned_text`)."""
     from pug.fmt import write_atomic
 
     path = Path(path)
@@ -60,7 +74,33 @@ def write_learned(session, path: Path, *, force: bool = False) -> None:
             raise PugError(
                 Span(str(path), 1, 1), "refusing to overwrite a file that pug learn did not write (use --force)"
             )
+    text, starts = learned_text(session, path)
     try:
-        write_atomic(path, learned_source(session, path))
+        write_atomic(path, text)
     except OSError as exc:
         raise PugError(None, f"cannot write {path}: {exc.strerror or exc}") from None
+    return text, starts
+
+
+def locate_fault(exc: PugError, kb, written: tuple[str, str, dict[str, int]] | None = None) -> PugError:
+    """A run-time fault, pointed at text a user can read: inside a learned form, at the
+    form in the learned file when one was written (`written`: its path, text and
+    `learned_text` positions), else with the form's own printed text shown whole after
+    the caret; anywhere else, with its source line."""
+    if isinstance(exc, PugErrors):
+        return PugErrors([locate_fault(e, kb, written) for e in exc.errors])
+    span = exc.span
+    if span is None:
+        return exc
+    source = exc.source or kb.sources.get(span.file)
+    if span.file in kb.files or source is None:  # a user's file, or no text to show
+        return type(exc)(span, exc.message, source=source)
+    name = span.file.split(" (")[0]  # "learned function *T", without its provenance
+    if written is not None and span.file in written[2]:
+        path, text, starts = written
+        line = starts[span.file] + span.line - 1
+        end = None if span.end_line is None else starts[span.file] + span.end_line - 1
+        moved = Span(path, line, span.column, end, span.end_column)
+        return type(exc)(moved, f"{exc.message}, in the {name}", source=text)
+    whole = "\n".join("    " + row for row in source.rstrip("\n").splitlines())
+    return type(exc)(span, exc.message, source=source, note=f"  the {name}, learned in this run:\n{whole}")
