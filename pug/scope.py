@@ -4,7 +4,7 @@
 A variable is bound by an :elements pattern, a :conditions pattern not inside
 (not ...), a motive's head (matched against beliefs), a skill's :target ^id (matched
 against the goal it serves) and, in order, the entries of :binds. Head arguments of
-skills and processes are not binders. The checker (pug/check.py) walks these rules to
+skills and processes are not binders. The checker (pug/check/) walks these rules to
 report unbound variables; the state layer (pug/state.py) asks which variables only
 :conditions bind; the learner (pug/learn/) reads which variables an expression uses and
 a head's ^id binds.

@@ -3,7 +3,7 @@ is, which fields it takes (in the order `pug fmt` prints them), which it require
 each field's value is read and printed, and which table of the knowledge base holds it.
 
 The builder (pug/syntax/builder.py), the printer (pug/syntax/printer.py), the checker's
-dispatch (pug/check.py) and the knowledge base (pug/memory.py) all read this table, so
+dispatch (pug/check/) and the knowledge base (pug/memory.py) all read this table, so
 adding a field is one line here plus, where it means something new, the code that
 gives it meaning. docs/language.md documents every form and field listed here (a test
 holds it to that).

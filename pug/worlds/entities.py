@@ -1,7 +1,7 @@
 """What a world declares about its entities: the types it knows, the attributes a
 scenario may give each (which are required, of which kind, in which range) and those
 the agent perceives. `pug check` holds scenarios to these declarations before anything
-runs (pug/check.py), and the registry (pug/worlds/__init__.py) keeps one per world.
+runs (pug/check/), and the registry (pug/worlds/__init__.py) keeps one per world.
 """
 
 from __future__ import annotations
