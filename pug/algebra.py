@@ -115,10 +115,36 @@ def _pieces_core(cs: tuple[ast.CondClause, ...], graded: list[int]) -> ast.Cond:
         value = c.value
         floor = fold(value) if i not in graded else None
         if isinstance(floor, ast.Num) and floor.value <= 0.0:
+            # the piece that meets the floor where its test flips, when that can be read
+            # off a comparison with a constant: a scald above 84 after a rise from 40
+            # carries on the falling piece, whatever the clauses' order; a floor on two
+            # sides, (or (<= ?t 6) (>= ?t 20)), becomes one clause a side
+            tests = c.test.args if isinstance(c.test, ast.Call) and c.test.op == "or" else (c.test,)
+            meets = [_meeting(t, floor.value, [cs[j].value for j in graded]) for t in tests]
+            if all(m is not None for m in meets):
+                out.extend(ast.CondClause(t, m) for t, m in zip(tests, meets, strict=True))
+                continue
             before = [j for j in graded if j < i]
             value = cs[before[-1] if before else graded[0]].value
         out.append(ast.CondClause(c.test, value))
     return ast.Cond(tuple(out))
+
+
+def _meeting(test: ast.Expr, floor: float, pieces: list[ast.Expr]) -> ast.Expr | None:
+    """Of `pieces`, the one equal to `floor` where `test`, a comparison of a variable with
+    a constant, flips; None when the test is of another shape or no one piece meets it."""
+    if not (isinstance(test, ast.Call) and test.op in ("<", "<=", ">", ">=") and len(test.args) == 2):
+        return None
+    a, b = test.args
+    var, at = (a, b) if isinstance(a, ast.Var) else (b, a)
+    if not (isinstance(var, ast.Var) and isinstance(at, ast.Num)):
+        return None
+    found = []
+    for p in pieces:
+        v = fold(substitute(p, {var.name: at}))
+        if isinstance(v, ast.Num) and abs(v.value - floor) <= 1e-9 * max(1.0, abs(floor)):
+            found.append(p)
+    return found[0] if len(found) == 1 else None
 
 
 def fold(e: ast.Expr) -> ast.Expr:

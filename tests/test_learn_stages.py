@@ -630,3 +630,34 @@ def test_a_balance_against_drift_has_a_floor_from_its_bound(tmp_path):
     assert "(<= ?gain 5e-07) 0.0)" in out["spring"]  # the hold against the spring, ?umax 0.6
     assert "(<= ?gain 0.0) 0.0)" in out["spring"]  # the pump: no drift on the water
     assert "(<= ?gain 0.0) 0.0)" in out["tuner"] and "e-0" not in out["tuner"]
+
+
+LOPSIDED = "(cond ((<= ?c 40.0) 0.0) ((<= ?c 80.0) (/ (- ?c 40.0) 40.0)) ((>= ?c 84.0) 0.0) (t (/ (- 84.0 ?c) 4.0)))"
+TWO_SIDED = (
+    "(cond ((and (>= ?c 12.0) (<= ?c 14.0)) 1.0) ((or (<= ?c 6.0) (>= ?c 20.0)) 0.0)"
+    " ((< ?c 12.0) (/ (- ?c 6.0) 6.0)) (t (/ (- 20.0 ?c) 6.0)))"
+)
+
+
+@pytest.mark.parametrize(
+    ("veracity", "at", "core"),
+    [
+        (LOPSIDED, 30.0, -0.25),
+        (LOPSIDED, 86.0, -0.5),
+        (TWO_SIDED, 3.0, -0.5),
+        (TWO_SIDED, 23.0, -0.5),
+        (TWO_SIDED, 16.0, 4 / 6),
+    ],
+)
+def test_a_floor_carries_on_the_piece_it_meets(tmp_path, veracity, at, core):
+    """case 4: a peak written with its pieces out of order (a scald above 84 listed
+    before the falling side; tests/domains/greentea.pug) or a floor on both sides in one
+    (or ...) clause (band-and.pug). Each floor carries on the piece that meets it where
+    its test flips, so the core keeps falling past 84 and past 20; before, the floor
+    above 84 took the rising piece (c - 40) / 40, and heating from 82.5 to 86 read as
+    progress (the property test failed there)."""
+    from pug.algebra import graded_core
+
+    kb = kb_of(tmp_path, f"(concept (right ^id ?k) :elements ((kettle ^id ?k ^water ?c)) :veracity {veracity})")
+    fn = compile_expr(graded_core(kb.concepts["right"].veracity), FunctionLibrary({}))
+    assert fn({"c": at}) == pytest.approx(core)
