@@ -34,6 +34,12 @@ LEARNER_GAPS: dict[str, str] = {
     "hover": "case 7, a chain three deep to a set-point (control -> acceleration -> speed -> height): the "
     "rest-point projection brakes one rate that a control drives, not a rate that drift drives from "
     "another (docs/learning.md section 7)",
+    "primer": "case 7, a control that opens its own gate (a pump primed by its own strokes): one step "
+    "gains nothing at prime 0, and the prime, which its affordance reads, is changed only by the control "
+    "the task planner has taken higher in the branch (docs/learning.md section 7)",
+    "dryer": "case 7 with case 4, a rate the target also reads as a set-point (a drum's temperature "
+    "dries the laundry and scorches it past 60): the rest point brakes the temperature to where drying "
+    "stops, where scorching never shows (docs/learning.md section 7)",
 }
 
 

@@ -661,3 +661,28 @@ def test_a_floor_carries_on_the_piece_it_meets(tmp_path, veracity, at, core):
     kb = kb_of(tmp_path, f"(concept (right ^id ?k) :elements ((kettle ^id ?k ^water ?c)) :veracity {veracity})")
     fn = compile_expr(graded_core(kb.concepts["right"].veracity), FunctionLibrary({}))
     assert fn({"c": at}) == pytest.approx(core)
+
+
+def test_a_one_file_domain_learned_onto_itself_keeps_every_form(tmp_path, monkeypatch):
+    """case 9: `pug learn D.pug -o D.pug` on a domain written as one file with its
+    scenario: refused (the file is the user's) and left as it was; with --force, every
+    form the user wrote is still there beside the learned ones, the file checks, and it
+    runs to the goal with no learning."""
+    monkeypatch.chdir(tmp_path)
+    source = (Path(__file__).parent / "domains" / "lights.pug").read_text()
+    Path("lights.pug").write_text(source)
+    runner = CliRunner()
+    r = runner.invoke(main, ["learn", "lights.pug", "-o", "lights.pug", "-q"])
+    assert r.exit_code != 0 and Path("lights.pug").read_text() == source
+    r = runner.invoke(main, ["learn", "lights.pug", "-o", "lights.pug", "-q", "--force"])
+    assert r.exit_code == 0, r.output
+    merged = load([Path("lights.pug")])
+    original = tmp_path / "original.pug"
+    original.write_text(source)
+    before = load([original])
+    assert set(before.concepts) < set(merged.concepts) and set(before.processes) == set(merged.processes)
+    assert set(before.controls) == set(merged.controls) and len(before.motives) == len(merged.motives)
+    assert merged.skills and set(before.scenarios) == set(merged.scenarios)
+    assert runner.invoke(main, ["check", "lights.pug"]).exit_code == 0
+    r = runner.invoke(main, ["run", "lights.pug", "--no-learn", "-q"])
+    assert r.exit_code == 0, r.output
