@@ -604,10 +604,24 @@ def test_a_gate_shut_over_an_interval_is_graded_in_the_affordance_it_makes(tmp_p
     assert open_floors(ast.Call("*", (ast.Var("v"), gate, ceiling))) == ast.Call(
         "*", (ast.Var("v"), ast.Call("-", (ast.Var("p"), ast.Num(2.0))), ceiling)
     )
-    domain = Path(__file__).parent / "domains" / "threshold.pug"
-    r = CliRunner().invoke(main, ["learn", str(domain), "-o", str(tmp_path / "L.pug")])
-    assert r.exit_code == 0, r.output
-    assert "start (pump-plus-for-valve-plus L1 A1)" in r.output
+    # a function that is itself a floor is read through; a [0, 1] clip and a guard are not
+    above = ast.Function(
+        "*above", ("x", "y"), ast.Call("max", (ast.Num(0.0), ast.Call("-", (ast.Var("x"), ast.Var("y")))))
+    )
+    clip = ast.Function("*v", ("x",), ast.Call("max", (ast.Num(0.0), ast.Call("min", (ast.Num(1.0), ast.Var("x"))))))
+    guard = ast.Function("*r", ("x",), ast.Call("sqrt", (gate,)))
+    fns = {f.name: f for f in (above, clip, guard)}
+    for call, opened in [
+        (ast.Call("*above", (ast.Var("p"), ast.Num(2.0))), ast.Call("-", (ast.Var("p"), ast.Num(2.0)))),
+        (ast.Call("*v", (ast.Var("p"),)), ast.Call("*v", (ast.Var("p"),))),
+        (ast.Call("*r", (ast.Var("p"),)), ast.Call("*r", (ast.Var("p"),))),
+    ]:
+        assert open_floors(call, fns) == opened
+    for name in ("threshold", "threshold-fn"):
+        domain = Path(__file__).parent / "domains" / f"{name}.pug"
+        r = CliRunner().invoke(main, ["learn", str(domain), "-o", str(tmp_path / f"{name}.pug")])
+        assert r.exit_code == 0, r.output
+        assert "start (pump-plus-for-valve-plus L1 A1)" in r.output
 
 
 def test_a_balance_against_drift_has_a_floor_from_its_bound(tmp_path):

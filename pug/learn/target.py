@@ -9,6 +9,7 @@ reads. Pure: it reads the knowledge base and returns a `Target`.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 from pug import algebra, scope
@@ -60,7 +61,7 @@ def analyse_target(kb: KnowledgeBase, goal: Goal) -> Target:
     full = algebra.inline_binds(concept.veracity, concept.binds)
     graded = algebra.graded_core(full, kb.functions)
     if is_affordance(kb, concept):
-        graded = open_floors(graded)
+        graded = open_floors(graded, kb.functions)
     core, veracity, functions = _as_functions(kb, concept.name, graded, algebra.clip01(full))
     elements = concept.elements
     if not goal.negated and concept.conditions:
@@ -133,22 +134,51 @@ def is_affordance(kb: KnowledgeBase, concept: ast.Concept) -> bool:
     )
 
 
-def open_floors(e: ast.Expr) -> ast.Expr:
+def open_floors(e: ast.Expr, functions: Mapping[str, ast.Function] | None = None) -> ast.Expr:
     """An affordance's core with every floor of its gates taken off: ``(max 0 (- ?p 2))``,
     a press that moves only above 2 bar, becomes ``(- ?p 2)``. Its core is then graded
     where the gate is shut, so a step toward the gate's opening counts as progress
     (§4.4's recursion would otherwise find the pump's affordance 0 over the whole
-    interval below 2, and stall). Calls are left alone: the veracity functions it reads
-    (1 - V of the executed step) keep their clips, and so do ceilings (``min``): past
-    saturation nothing more is gained."""
+    interval below 2, and stall). Ceilings (``min``) stay: past saturation nothing more
+    is gained. A user function that is itself a floor, ``(function *above (?x ?y) (max 0
+    (- ?x ?y)))``, is read through (`functions`); other calls are left alone, so the
+    1 - V of the executed step keeps its clips, and so does a guard inside a function
+    (the rover's ``(sqrt (max 0 ...))``)."""
+    functions = functions or {}
     match e:
-        case ast.Call(op="max", args=args) if len(args) == 2 and sum(algebra.is_constant(a) for a in args) == 1:
-            return open_floors(next(a for a in args if not algebra.is_constant(a)))
+        case ast.Call(op="max", args=args) if _floor(e):
+            return open_floors(next(a for a in args if not algebra.is_constant(a)), functions)
+        case ast.Call(op=op, args=args) if op in functions and _gate(functions[op].body):
+            fn = functions[op]
+            args = tuple(open_floors(a, functions) for a in args)
+            body = open_floors(fn.body, {k: f for k, f in functions.items() if k != op})  # no recursion
+            return algebra.substitute(body, dict(zip(fn.params, args, strict=True)))
         case ast.Call(op=op, args=args):
-            return ast.Call(op, tuple(open_floors(a) for a in args))
+            return ast.Call(op, tuple(open_floors(a, functions) for a in args))
         case ast.Cond(clauses=cs):
-            return ast.Cond(tuple(ast.CondClause(open_floors(c.test), open_floors(c.value)) for c in cs))
+            return ast.Cond(
+                tuple(ast.CondClause(open_floors(c.test, functions), open_floors(c.value, functions)) for c in cs)
+            )
     return e
+
+
+def _floor(e: ast.Expr) -> bool:
+    """Whether e is a floor, (max C x) with C constant."""
+    return (
+        isinstance(e, ast.Call)
+        and e.op == "max"
+        and len(e.args) == 2
+        and sum(algebra.is_constant(a) for a in e.args) == 1
+    )
+
+
+def _gate(body: ast.Expr) -> bool:
+    """Whether a function's body is a gate: a floor that is not a veracity clipped to
+    [0, 1], (max 0 (min 1 x))."""
+    if not _floor(body):
+        return False
+    inner = next(a for a in body.args if not algebra.is_constant(a))
+    return not (isinstance(inner, ast.Call) and inner.op == "min" and any(algebra.is_constant(a) for a in inner.args))
 
 
 def reads_of(core: ast.Expr, elements) -> dict[str, tuple[int, str]]:
