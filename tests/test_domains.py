@@ -58,6 +58,10 @@ NEVER_SET: dict[str, list[tuple[str, str]]] = {
     "boiler": [("S1", "power")],  # its radiator is in the other room
     "dinner": [("S1", "heat")],  # the pot the table does not name
     "dead-supply": [("H1", "power")],  # its mains is off
+    "backlink": [("H1", "power")],  # the heater the other room names
+    "kinds": [("C1", "valve")],  # the cold inlet
+    "middle-id": [("R2", "amp")],  # the relay not in the goal
+    "irrigation": [("P2", "flow")],  # its canal is dry
 }
 
 
