@@ -16,11 +16,16 @@ side is also offered alone (`_with_group`); the side the chosen plan takes is to
 
 The chosen set is a commitment: while the task plan's own intentions are predicted
 safe they run as they are; otherwise the last motion plan is kept as long as its
-simulation predicts no harm, and the search runs again only when it does. When
-HOPELESS_AFTER searches in a row find no harmless plan that moves, the search backs
-off: the last one's best plan runs for 1, 2, 4 ... up to MAX_SKIP cycles before the
-next search (hopeless instances would otherwise search every cycle to the limit), but
-never once it is predicted to make contact.
+simulation predicts no harm: its maintenance intentions while their subgoals are
+unmet (`_still_valid`), or the very set the search chose while the world does what its
+trajectory predicted (`_foresaw`: a search from a predicted state would see nothing new
+but the horizon's last state).
+A search fails when it finds no harmless plan that moves, or when the world has gone
+nowhere for a whole horizon (the progress its plans predicted is not coming true).
+When HOPELESS_AFTER searches in a row fail, the search backs off: the last one's best
+plan runs for 1, 2, 4 ... up to MAX_SKIP cycles before the next search (hopeless
+instances would otherwise search every cycle to the limit), but never once it is
+predicted to make contact.
 """
 
 from __future__ import annotations
@@ -121,7 +126,11 @@ class MotionPlanner:
         self._clean = True  # whether the last search found a harmless plan that moves
         self._failed = 0  # searches in a row that did not
         self._skip = 0  # cycles left before searching again (hopeless for now)
-        self._failed_base: list[Intention] = []
+        self._searched_base: list[Intention] = []
+        self._best = -1.0  # the goals' best summed veracity observed in the world so far
+        self._since_best = 0  # cycles planned since the world last beat it
+        self._chosen: Trajectory | None = None  # the trajectory the last search chose
+        self._expected: Trajectory | None = None  # what the plan in force predicts from here
 
     def value(self, trajectory: Trajectory, goals: list[Goal]) -> float:
         final = trajectory.states[-1] if trajectory.states else None
@@ -141,6 +150,11 @@ class MotionPlanner:
 
     def _plan(self, trees: list[GoalNode], state: BeliefState) -> list[Intention]:
         goals = [t.goal for t in trees]
+        now = sum(g.veracity(state) for g in goals)
+        if now > self._best + STALL:
+            self._best, self._since_best = now, 0
+        else:
+            self._since_best += 1
         base: list[Intention] = []
         for tree in trees:
             for i in tree.executing():
@@ -155,13 +169,15 @@ class MotionPlanner:
         if kept:
             t = self.simulator.rollout(state, kept, goals, self.threshold)
             if not t.negatives and not self._stalls(t, state, goals):
-                self.committed = kept
+                self.committed, self._expected = kept, None
                 return kept
         trajectory = self.simulator.rollout(state, base, goals, self.threshold)
         if not trajectory.negatives:
-            self.committed, self._failed, self._skip = base, 0, 0
+            self.committed, self._expected, self._failed, self._skip = base, None, 0, 0
             return base
-        if self._skip > 0 and base == self._failed_base and self.committed:
+        if self._foresaw(state, base, goals):
+            return self.committed
+        if self._skip > 0 and base == self._searched_base and self.committed:
             # hopeless for now: every recent search failed; keep its best and search
             # later, unless that plan is now predicted to make contact (a rollout the
             # simulator mostly reuses while the world follows its prediction)
@@ -169,11 +185,35 @@ class MotionPlanner:
                 self._skip -= 1
                 return self.committed
         self.committed = self.search(trees, state, base, trajectory, goals)
-        self._failed = 0 if self._clean else self._failed + 1
-        self._failed_base = base
+        self._expected = self._chosen
+        # a search fails when it finds no harmless plan that moves, or when the world has
+        # gone nowhere for a whole horizon: the progress its plans predicted did not come
+        # true (a robot dithering against a wall), so searching every cycle buys nothing
+        going = self._since_best <= self.simulator.horizon
+        self._failed = 0 if self._clean and going else self._failed + 1
+        self._searched_base = base
         if self._failed >= HOPELESS_AFTER:  # back off: 1, 2, 4 ... MAX_SKIP cycles
             self._skip = min(2 ** (self._failed - HOPELESS_AFTER), MAX_SKIP)
         return self.committed
+
+    def _foresaw(self, state: BeliefState, base: list[Intention], goals: list[Goal]) -> bool:
+        """Whether the last search's plan still stands without searching again: the world
+        did what its trajectory predicted (the observed state is the predicted one, to the
+        simulator's REUSE_TOLERANCE), the task plan is the one it was searched for, and
+        rolled on from here (the shifted prediction and one new state at the horizon's
+        end, all a new search would see that the last did not) it still predicts no harm
+        and progresses. A plan that foresees harm is searched again every cycle: keeping
+        one whose harm the search had weighed let a near miss grow into contact."""
+        expected = self._expected
+        if expected is None or not expected.states or base != self._searched_base or not self.committed:
+            return False
+        if not self.simulator.predicted(state, expected.states[0]):
+            return False
+        t = self.simulator.rollout(state, self.committed, goals, self.threshold)
+        if t.negatives or self._stalls(t, state, goals):
+            return False
+        self._expected = t
+        return True
 
     def _harm_possible(self, state: BeliefState) -> bool:
         """Whether some belief exists that a motive might value below zero. Entities do
@@ -236,7 +276,7 @@ class MotionPlanner:
                 break
             current, best = cand, value
         current = self._unstall(current, seen, state, goals)
-        chosen = next((t for _v, c, t in seen if c == current), None)
+        chosen = self._chosen = next((t for _v, c, t in seen if c == current), None)
         self._clean = chosen is not None and not chosen.negatives and not self._stalls(chosen, state, goals)
         self._last_dropped = [i for i in base if i not in current]
         self.sides = [

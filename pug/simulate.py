@@ -110,7 +110,7 @@ class Simulator:
         states: list[BeliefState] = []
         done = False  # the last state achieves the goals (the rollout stops at the first)
         last = self._recent.pop(key, None)
-        if last is not None and last.states and self._same(state, last.states[0]):
+        if last is not None and last.states and self.predicted(state, last.states[0]):
             self.reused += 1
             for s in last.states[1:]:
                 states.append(s)
@@ -150,8 +150,9 @@ class Simulator:
             utility += (h - len(states)) * now
         return Trajectory(states, utility, negatives)
 
-    def _same(self, a: BeliefState, b: BeliefState) -> bool:
-        """The same entities with every dynamic attribute within REUSE_TOLERANCE."""
+    def predicted(self, a: BeliefState, b: BeliefState) -> bool:
+        """Whether `a` is the state `b` predicted: the same entities with every dynamic
+        attribute within REUSE_TOLERANCE."""
         dynamic = self.inference.dynamic
         pa, pb = a.percepts, b.percepts
         if pa.keys() != pb.keys():

@@ -195,12 +195,12 @@ def test_backing_off_never_keeps_a_plan_predicted_to_make_contact():
     search = planner.search
     planner.search = lambda *args: searched.append(1) or search(*args)
     planner._still_valid = lambda *args: []
-    planner._skip, planner._failed_base = 4, base
+    planner._skip, planner._searched_base = 4, base
     planner.committed = base  # backing off with a plan that drives into O1
     planner.plan(trees, state)
     assert searched == [1]
     safe = planner.committed
     assert not planner._contact(planner.simulator.rollout(state, safe, agent.goals, agent.threshold))
-    planner._skip, planner._failed_base = 4, base
+    planner._skip, planner._searched_base = 4, base
     planner.plan(trees, state)  # a plan at worst a near miss is kept while backing off
     assert searched == [1] and planner.committed == safe

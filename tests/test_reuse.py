@@ -73,6 +73,118 @@ def test_searches_back_off_while_they_keep_failing(monkeypatch):
     assert planner.committed
 
 
+def test_searches_back_off_when_the_world_goes_nowhere_for_a_horizon(monkeypatch):
+    """Every search finds a harmless plan that moves, but the world stands still (the
+    same state planned again and again, as for a robot dithering against a wall): once
+    a horizon has passed without progress the searches count as failed and back off."""
+    from pug import motion
+
+    _agent, planner, state, trees = at_first_search()
+    searched = []
+    search = planner.search
+    monkeypatch.setattr(planner, "search", lambda *args: searched.append(1) or search(*args))
+    monkeypatch.setattr(planner, "_still_valid", lambda *args: [])
+    planner._failed = planner._skip = 0
+    horizon = planner.simulator.horizon
+    calls = 1 + horizon + motion.HOPELESS_AFTER  # the first sets the best; 8 fail after the horizon
+    for _ in range(calls):
+        planner.plan(trees, state)
+    # the first call is the state the last search predicted: its plan stands; then clean
+    # searches, none skipped, until 8 have failed
+    assert planner._clean and len(searched) == calls - 1
+    for _ in range(11):
+        planner.plan(trees, state)
+    assert len(searched) == calls - 1 + 3  # then 1, 2 and 4 cycles kept between searches
+
+
+# A gap of 0.4 between two posts, barely wider than the robot (0.3 across) and its
+# margin: the search runs a few times and its plans predict no harm once chosen.
+NARROW_GAP = """(include "{rover}")
+(scenario narrow-gap
+  :world rover2d
+  :entities ((robot ^id R1 ^x 1.0 ^y 5.0 ^heading 0.0 ^radius 0.15 ^fuel 50.0)
+             (object ^id A ^type obstacle ^x 3.5 ^y 5.5 ^radius 0.3)
+             (object ^id B ^type obstacle ^x 3.5 ^y 4.5 ^radius 0.3)
+             (object ^id T ^type target ^x 6.0 ^y 5.0 ^radius 0.4))
+  :goals ((robot-at ^id (R1 T)))
+  :max-cycles 600)
+"""
+
+
+def _narrow_gap(tmp_path, *, reuse: bool = True):
+    """The narrow gap learned from scratch: (agent, cycles searched, cycles kept by reuse)."""
+    from pug import motion
+
+    path = tmp_path / "narrow-gap.pug"
+    path.write_text(NARROW_GAP.format(rover=bundled("kb/rover.pug")), encoding="utf-8")
+    agent = make_session(path, [], learn=True).agent
+    searched, kept = [], []
+    search, foresaw = motion.MotionPlanner.search, motion.MotionPlanner._foresaw
+
+    def counted_search(planner, *args):
+        searched.append(agent.cycle)
+        return search(planner, *args)
+
+    def counted_foresaw(planner, *args):
+        out = reuse and foresaw(planner, *args)
+        if out:
+            kept.append(agent.cycle)
+        return out
+
+    patch = pytest.MonkeyPatch()
+    patch.setattr(motion.MotionPlanner, "search", counted_search)
+    patch.setattr(motion.MotionPlanner, "_foresaw", counted_foresaw)
+    return agent, searched, kept, patch
+
+
+def test_a_search_whose_prediction_comes_true_is_not_repeated(tmp_path):
+    """While the world does what the chosen plan predicted and nothing new comes into the
+    horizon, the plan stands without a search; the run is as good as searching anew."""
+    outcomes = {}
+    for reuse in (True, False):
+        agent, searched, kept, patch = _narrow_gap(tmp_path, reuse=reuse)
+        try:
+            result = agent.run()
+        finally:
+            patch.undo()
+        assert result.achieved and result.collisions == 0
+        outcomes[reuse] = (len(searched), len(kept), result.cycles)
+    (searches, kept, cycles), (searches_without, kept_without, cycles_without) = outcomes[True], outcomes[False]
+    assert kept >= 10 and kept_without == 0
+    assert searches < searches_without
+    assert abs(cycles - cycles_without) <= 10
+
+
+def test_a_state_off_the_prediction_or_a_plan_foreseeing_harm_is_searched_again(tmp_path):
+    agent, searched, kept, patch = _narrow_gap(tmp_path)
+    try:
+        while not kept:  # up to the first cycle the last search's plan is kept
+            agent.step()
+        planner = agent.motion
+        state = agent.inference.infer(agent.world.perceive())
+        trees = agent.task.plan(agent.goals, state, agent.threshold)
+        planner._still_valid = lambda *args: []  # judge the reuse rule alone
+        expected, committed = planner._expected, planner.committed
+        predicted = agent.inference.infer(expected.states[0].percepts)
+        moved = {t: [dict(r) for r in rows] for t, rows in expected.states[0].percepts.items()}
+        moved["object"][0]["distance"] += 1e-3  # the world did not do what the model said
+        base = list(dict.fromkeys(i for t in trees for i in t.executing()))
+        before = len(searched)
+        planner.plan(trees, predicted)  # the prediction came true, nothing new: kept
+        assert len(searched) == before and planner.committed == committed
+        planner._expected = expected
+        planner.plan(trees, agent.inference.infer(moved))
+        assert len(searched) == before + 1
+        # the prediction came true, but the plan in force foresees harm (the bare task
+        # plan, predicted to pass too close): search again
+        assert planner.simulator.rollout(predicted, base, agent.goals, agent.threshold).negatives
+        planner._expected, planner.committed = expected, base
+        planner.plan(trees, predicted)
+        assert len(searched) == before + 2
+    finally:
+        patch.undo()
+
+
 # ---------------------------------------------------------------- task trees
 
 
