@@ -210,6 +210,8 @@ def check(files, each) -> None:
     counts += [_count(len(warnings), "warning")] if warnings else []
     if errors:
         click.echo(", ".join(counts), err=True)
+        if not each and len(set(files)) > 1 and any(e.message.startswith("duplicate ") for e in errors):
+            click.echo("(the files are checked together, as run --kb loads them; --each checks each alone)", err=True)
         sys.exit(EXIT_USAGE)
     what = _count(len(files), "file")
     click.echo(f"checked {what}: no errors" + (f", {counts[0]}" if counts else ""))

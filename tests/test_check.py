@@ -70,6 +70,17 @@ def test_files_named_together_are_one_knowledge_base_as_run_loads_them(check, tm
     assert check_files(["k.pug", "twin.pug"], each=True)[0] == []
 
 
+def test_a_duplicate_across_files_checked_together_says_how_to_check_them_apart(pug_cli, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for name in ("a.pug", "b.pug"):
+        (tmp_path / name).write_text("(function f (?x) ?x)\n", encoding="utf-8")
+    ran = pug_cli("check", "a.pug", "b.pug")
+    assert ran.code == 2 and "b.pug:1:1: error: duplicate function 'f' (first defined at a.pug:1:1)" in ran.stderr
+    assert ran.stderr.rstrip().endswith("--each checks each alone)")
+    assert pug_cli("check", "--each", "a.pug", "b.pug").code == 0
+    assert "--each" not in pug_cli("check", "a.pug").stderr
+
+
 def test_the_cli_exits_0_on_clean_files(pug_cli):
     ran = pug_cli("check", "--each", *BUNDLED)
     assert ran.code == 0 and ran.stderr == ""

@@ -4,6 +4,8 @@ concept defined through itself)."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 from pug import scope
 from pug.check.rules import MISMATCH, RESERVED, Rules
 from pug.errors import Span, did_you_mean
@@ -138,13 +140,7 @@ class FormRules(Rules):
             graph[f.name] = [
                 e.op for e in scope.subexpressions(f.body) if isinstance(e, ast.Call) and e.op in self.functions
             ]
-        for component in _sccs(graph):
-            name = component[0]
-            if len(component) == 1 and name not in graph[name]:
-                continue
-            members = set(component)
-            first = min(component, key=lambda n: _order(self.functions[n].span))
-            path = _cycle_path(graph, first, members)
+        for first, path in _cycles(graph, {n: f.span for n, f in self.functions.items()}):
             body = self.functions[first].body
             call = next((e for e in scope.subexpressions(body) if isinstance(e, ast.Call) and e.op == path[1]), None)
             self.error(
@@ -160,13 +156,7 @@ class FormRules(Rules):
                 for x in c.conditions
                 if scope.condition_pattern(x).type in self.concepts
             ]
-        for component in _sccs(graph):
-            name = component[0]
-            if len(component) == 1 and name not in graph[name]:
-                continue
-            members = set(component)
-            first = min(component, key=lambda n: _order(self.concepts[n].span))
-            path = _cycle_path(graph, first, members)
+        for first, path in _cycles(graph, {n: c.span for n, c in self.concepts.items()}):
             cond = next(
                 (x for x in self.concepts[first].conditions if scope.condition_pattern(x).type == path[1]), None
             )
@@ -174,6 +164,16 @@ class FormRules(Rules):
                 cond.span if cond is not None else self.concepts[first].span,
                 f"cyclic concept definition: {' -> '.join(path)} (a concept may not depend on itself through :conditions)",
             )
+
+
+def _cycles(graph: dict[str, list[str]], spans: dict[str, Span | None]) -> Iterator[tuple[str, list[str]]]:
+    """Each cycle of `graph` once: its member written first, and a shortest cycle
+    through that member (first -> ... -> first)."""
+    for component in _sccs(graph):
+        if len(component) == 1 and component[0] not in graph[component[0]]:
+            continue
+        first = min(component, key=lambda n: _order(spans[n]))
+        yield first, _cycle_path(graph, first, set(component))
 
 
 def _order(span: Span | None) -> tuple[str, int, int]:
