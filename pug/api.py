@@ -38,6 +38,13 @@ def load(*paths: str | Path) -> KnowledgeBase:
     return load_checked(paths)[0]
 
 
+def _readable(exc: PugError, kb) -> PugError:
+    """A fault with the text it points into (a learned form's own printed text too)."""
+    from pug.learn.output import locate_fault
+
+    return locate_fault(exc, kb)
+
+
 class Agent:
     """A PUG/L agent pursuing one scenario's goals in a world.
 
@@ -124,12 +131,18 @@ class Agent:
         .controls {(entity id, attribute): value}; .done on the cycle that ends the run."""
         if self._agent.result is not None:
             raise PugError(None, f"the run is over ({self._agent.result.reason}); agent.reset() starts another episode")
-        return self._agent.step()
+        try:
+            return self._agent.step()
+        except PugError as exc:
+            raise _readable(exc, self._agent.kb) from None
 
     def run(self) -> RunResult:
         """Step to the end of the run: .achieved, .cycles, .reason, .learned_skills,
         .learned_concepts (and .collisions, .fuel, .goals, .failures)."""
-        return self._agent.run()
+        try:
+            return self._agent.run()
+        except PugError as exc:
+            raise _readable(exc, self._agent.kb) from None
 
     @property
     def cycle(self) -> int:

@@ -236,3 +236,15 @@ def test_a_fault_inside_a_learned_function_points_at_text_the_user_can_read(pug_
 
     ran = pug_cli("run", "tank.pug", "--kb", "l.pug", "--no-learn", "-q")
     assert ran.code == 2 and ran.stderr.startswith(f"l.pug:{line}:{col}: error: division by zero")
+
+
+def test_the_python_api_raises_the_same_readable_fault(tmp_path):
+    import pug
+
+    (tmp_path / "tank.pug").write_text(TANK, encoding="utf-8")
+    agent = pug.Agent(pug.load(tmp_path / "tank.pug"), learn=True)
+    with pytest.raises(pug.PugError) as info:
+        agent.run()
+    shown = info.value.render().splitlines()
+    assert shown[0].startswith("learned function *low:2:3: error: division by zero")
+    assert shown[1] == "    (/ 0.5 ?l))" and "  the learned function *low, learned in this run:" in shown
