@@ -257,15 +257,12 @@ class TaskPlanner:
                     opt.subgoals = self.subgoals(i, state, depth, used, path, where)
                 node.options.append(opt)
             return node
-        # No retrieved skill can act here (e.g. a right turn for an object on the left).
-        # A skill that could act now beats pursuing another's conditions, so ask the
-        # learner first: a retrieval failure too (§4.4's "analogous skill with -").
-        if learner is not None:
-            self._fail(node, goal, where)
-            if learner(goal, state, used, where):
-                self.learned = True
-                return node
-        # principle 1: pursue the conditions of the first skill that can be helped
+        # No retrieved skill can act here. Principle 1 (§3.3's 120° example: the move
+        # waits while a turn raises its affordance): pursue the conditions of the first
+        # skill that can be helped. Only when none can (a right turn for an object on
+        # the left) is it a retrieval failure, and the learner may add §4.4's
+        # "analogous skill with -"; learning it first made a robot whose target starts
+        # behind it learn to back all the way (docs/semantics.md §4).
         fallback = None
         for a, i in scored:
             opt = IntentionNode(i, a, False, self.subgoals(i, state, depth, used, path, where))
@@ -276,6 +273,11 @@ class TaskPlanner:
             fallback = fallback or opt
         if self.learned:
             return node  # a subgoal just learned something: plan again before judging
+        if learner is not None:
+            self._fail(node, goal, where)
+            if learner(goal, state, used, where):
+                self.learned = True
+                return node
         if learner is None:
             self._fail(node, goal, where)
         if fallback is not None:

@@ -133,15 +133,18 @@ REAR = """
 """
 
 
-def test_a_robot_backing_toward_a_target_behind_an_obstacle_swerves_around_it(tmp_path):
-    """The target lies behind the robot, so the learner takes move-rate - (it helps
-    now); the forward cone cannot see the obstacle on the way back, the rear cone does:
-    the robot learns to keep it out of the rear cone and never touches it."""
+def test_a_robot_with_a_target_behind_an_obstacle_behind_it_turns_and_passes_forward(tmp_path):
+    """The target lies behind the robot, past an obstacle. Moving either way is as good
+    for the target, but only backing can end in robot-backing-into (a harm that reads
+    ^move-rate), so the learner takes move-rate +, the robot turns to face the target
+    (its affordance's support) and passes the obstacle going forward, never touching it
+    (tests/test_clutter.py)."""
     result, trace, records = run_learning(REAR, tmp_path, "back-into")
     assert result.achieved and result.collisions == 0
     assert min_clearance(trace) > 0.05
-    goals = {r["goal"] for r in records if r["type"] == "learned"}
-    assert "(not (in-rear-collision-cone ^id (R1 B1)))" in goals
+    skills = [r["name"] for r in records if r["type"] == "learned" and r["kind"] == "skill"]
+    assert not any(name.startswith("move-minus") for name in skills)
+    assert min(r["controls"].get("R1", {}).get("move-rate", 0.0) for r in records if r["type"] == "cycle") >= 0.0
 
 
 THREAD = """

@@ -139,9 +139,11 @@ def choose(
     -> why it may not be learned), or why none.
 
     The sign whose marginal gain is larger somewhere in the reachable range; when both
-    are about equal (a turn, by symmetry; heating vs cooling) the one that helps more
-    in the current state, then +. A sign already learned never blocks the other: that
-    one is learned as soon as the state calls for it (it helps now). A barred sign (a
+    are about equal (a move or a turn, by symmetry; heating vs cooling) the one after
+    which no harm can follow when only one is (`harm_free`: a robot moving forward
+    cannot be backing into anything), else the one that helps more in the current
+    state, then +. A sign already learned never blocks the other: that one is learned
+    as soon as the state calls for it (it helps now). A barred sign (a
     supporting step that would lower the goal it serves, see `Learner`) is never
     learned; the other sign still may be. `eager` (a chain, judged at its rest point):
     the other sign is learned once it helps anywhere in the range, not only now, since
@@ -175,7 +177,13 @@ def choose(
     elif abs(best_p - best_m) > SAME_BEST * max(abs(best_p), abs(best_m)):
         order = [1.0, -1.0] if best_p > best_m else [-1.0, 1.0]
     else:
-        order = [1.0, -1.0] if now_p >= now_m else [-1.0, 1.0]
+        safe = harm_free(analysis.kb, control, library)
+        if safe[1.0] != safe[-1.0]:
+            # the target cannot tell them apart, the knowledge's harms can: a robot
+            # backing into what it cannot see ahead (docs/semantics.md §4)
+            order = [1.0, -1.0] if safe[1.0] else [-1.0, 1.0]
+        else:
+            order = [1.0, -1.0] if now_p >= now_m else [-1.0, 1.0]
     first, second = order
     if first not in known and first not in barred:
         sign = first
@@ -196,6 +204,52 @@ def choose(
     if umax <= EPS:
         return "its full step never raises the target in the reachable range"
     return Choice(g, _round6(umax), by_sign[sign][3] > EPS)
+
+
+def harm_free(kb: KnowledgeBase, control: Control, library: FunctionLibrary) -> dict[float, bool]:
+    """sign -> whether no harm can follow from driving the control that way: every
+    concept a motive may value below 0 that reads the control's attribute (its entity's
+    last value, as `robot-backing-into` reads ^move-rate) has veracity 0 wherever that
+    attribute has this sign, whatever else holds (proven on the veracity's interval
+    enclosure, every other variable unbounded). A harm that does not read the control
+    weighs both signs alike and is left out."""
+    out = {1.0: True, -1.0: True}
+    for motive in kb.motives:
+        concept = kb.concepts.get(motive.head.type)
+        if concept is None or concept.veracity is None or not _may_be_negative(motive.function):
+            continue
+        reads = [
+            s.value.name
+            for p in concept.elements
+            if p.type == control.entity_type
+            for s in p.slots
+            if s.attr == control.attr and isinstance(s.value, ast.Var)
+        ]
+        if not reads:
+            continue
+        veracity = algebra.inline_binds(concept.veracity, concept.binds)
+        tree = interval.enclosure(veracity, library)
+        for sign in (1.0, -1.0):
+            ends = sorted((sign * EPS * control.max, sign * control.max))
+            env = {v: (interval.WHOLE, None) for v in free_vars(veracity)}
+            env.update({v: ((ends[0], ends[1]), None) for v in reads})
+            value, _grad = tree(env)
+            hi = interval.number(value)[1] if value is not None and interval.number(value) is not None else 0.0
+            if hi > EPS:
+                out[sign] = False
+    return out
+
+
+def _may_be_negative(e: ast.Expr | None) -> bool:
+    """Whether a motive's function may value a belief below 0 (any non-constant may)."""
+    match e:
+        case None:
+            return False
+        case ast.Num(value=v):
+            return v < 0
+        case ast.Cond(clauses=cs):
+            return any(_may_be_negative(c.value) for c in cs)
+    return True
 
 
 def _opened_now(analysis: Analysis, by_sign: dict) -> dict[float, float] | None:
