@@ -140,9 +140,9 @@ def choose(
 
     The sign whose marginal gain is larger somewhere in the reachable range; when both
     are about equal (a move or a turn, by symmetry; heating vs cooling) the one after
-    which no harm can follow when only one is (`harm_free`: a robot moving forward
-    cannot be backing into anything), else the one that helps more in the current
-    state, then +. A sign already learned never blocks the other: that one is learned
+    which no harm can follow when only one is and the target is not negated
+    (`harm_free`: a robot moving forward cannot be backing into anything), else the
+    one that helps more in the current state, then +. A sign already learned never blocks the other: that one is learned
     as soon as the state calls for it (it helps now). A barred sign (a
     supporting step that would lower the goal it serves, see `Learner`) is never
     learned; the other sign still may be. `eager` (a chain, judged at its rest point):
@@ -177,10 +177,12 @@ def choose(
     elif abs(best_p - best_m) > SAME_BEST * max(abs(best_p), abs(best_m)):
         order = [1.0, -1.0] if best_p > best_m else [-1.0, 1.0]
     else:
-        safe = harm_free(analysis.kb, control, library)
+        # the target cannot tell them apart, the knowledge's harms can: a robot backing
+        # into what it cannot see ahead. Not for a maintenance subgoal (a negated
+        # target): its skill acts beside the danger, where the state must decide
+        # (docs/semantics.md §4)
+        safe = harm_free(analysis.kb, control, library) if not analysis.target.negated else {1.0: True, -1.0: True}
         if safe[1.0] != safe[-1.0]:
-            # the target cannot tell them apart, the knowledge's harms can: a robot
-            # backing into what it cannot see ahead (docs/semantics.md §4)
             order = [1.0, -1.0] if safe[1.0] else [-1.0, 1.0]
         else:
             order = [1.0, -1.0] if now_p >= now_m else [-1.0, 1.0]
