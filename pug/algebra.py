@@ -14,7 +14,8 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-from pug.expr import FUNCTIONS
+from pug.expr import FUNCTIONS, FunctionLibrary, compile_expr
+from pug.scope import free_vars
 from pug.syntax import ast
 
 
@@ -74,6 +75,7 @@ def is_constant(e: ast.Expr) -> bool:
 
 
 _ARITH = {"+", "-", "*", "/"}
+_TESTS = _ARITH | {"<", "<=", ">", ">=", "=", "and", "or", "not"}
 
 
 def graded_core(e: ast.Expr, functions: Mapping[str, ast.Function] | None = None) -> ast.Expr:
@@ -199,3 +201,159 @@ def fold(e: ast.Expr) -> ast.Expr:
 def clip01(e: ast.Expr) -> ast.Expr:
     """``(max 0.0 (min 1.0 e))``: a veracity as belief processing clips it."""
     return ast.Call("max", (ast.Num(0.0), ast.Call("min", (ast.Num(1.0), e))))
+
+
+def calls(e: ast.Expr):
+    """The operators of every call in e, outermost first."""
+    match e:
+        case ast.Call(op=op, args=args):
+            yield op
+            for a in args:
+                yield from calls(a)
+        case ast.Cond(clauses=cs):
+            for c in cs:
+                yield from calls(c.test)
+                yield from calls(c.value)
+
+
+# ---------------------------------------------------------------- polynomials
+
+# A polynomial: monomial -> coefficient, a monomial a sorted tuple of (atom, power). An
+# atom is a variable or a subexpression that is no polynomial (a call of abs, a
+# quotient by a variable) and does not read the variable being solved for.
+Poly = dict[tuple, float]
+MAX_TERMS = 256  # an expansion larger than this is given up (it would not be linear anyway)
+_INLINE = 8  # user functions calling user functions: how deep they are read through
+
+
+def linear(e: ast.Expr, var: str, functions: Mapping[str, ast.Function] | None = None) -> tuple[Poly, Poly] | None:
+    """(slope, intercept) of e as an exact polynomial in `var` of degree at most 1, each a
+    polynomial in what else e reads (a user function read through its body, a constant
+    `cond` test decided); None when e is not of that form (reads var under abs, min, a
+    test or a divisor). Exact: no sampling, so ``(abs ?x)`` is not linear anywhere."""
+    p = _poly(e, var, functions or {}, 0)
+    if p is None:
+        return None
+    slope: Poly = {}
+    intercept: Poly = {}
+    for mono, c in p.items():
+        power = dict(mono).get(var, 0)
+        if power > 1:
+            return None
+        if power == 1:
+            _add_term(slope, tuple(m for m in mono if m[0] != var), c)
+        else:
+            _add_term(intercept, mono, c)
+    return slope, intercept
+
+
+def constant(p: Poly, eps: float = 1e-12) -> float | None:
+    """The polynomial's value when it is a constant (terms below eps dropped), else None."""
+    terms = {m: c for m, c in p.items() if abs(c) > eps}
+    if any(m != () for m in terms):
+        return None
+    return terms.get((), 0.0)
+
+
+def ratio(p: Poly, q: Poly, eps: float = 1e-12) -> float | None:
+    """The constant r with p = r x q, q not 0; else None."""
+    qs = {m: c for m, c in q.items() if abs(c) > eps}
+    ps = {m: c for m, c in p.items() if abs(c) > eps}
+    if not qs or set(ps) - set(qs):
+        return None
+    m0 = next(iter(qs))
+    r = ps.get(m0, 0.0) / qs[m0]
+    if all(abs(ps.get(m, 0.0) - r * c) <= 1e-9 * max(1.0, abs(c), abs(r * c)) for m, c in qs.items()):
+        return r
+    return None
+
+
+def _add_term(p: Poly, mono: tuple, c: float) -> None:
+    p[mono] = p.get(mono, 0.0) + c
+
+
+def _times(a: Poly, b: Poly) -> Poly | None:
+    if len(a) * len(b) > MAX_TERMS:
+        return None
+    out: Poly = {}
+    for ma, ca in a.items():
+        for mb, cb in b.items():
+            powers = dict(ma)
+            for atom, k in mb:
+                powers[atom] = powers.get(atom, 0) + k
+            _add_term(out, tuple(sorted(powers.items(), key=repr)), ca * cb)
+    return out
+
+
+def _poly(e: ast.Expr, var: str, functions: Mapping[str, ast.Function], depth: int) -> Poly | None:
+    match e:
+        case ast.Num(value=v) if not isinstance(v, bool):
+            return {(): float(v)}
+        case ast.Var(name=n):
+            return {((n, 1),): 1.0}
+        case ast.Call(op="+", args=args):
+            out: Poly = {}
+            for a in args:
+                pa = _poly(a, var, functions, depth)
+                if pa is None:
+                    return None
+                for m, c in pa.items():
+                    _add_term(out, m, c)
+            return out
+        case ast.Call(op="-", args=(only,)):
+            p = _poly(only, var, functions, depth)
+            return None if p is None else {m: -c for m, c in p.items()}
+        case ast.Call(op="-", args=(first, *rest)):
+            return _poly(ast.Call("+", (first, *(ast.Call("-", (r,)) for r in rest))), var, functions, depth)
+        case ast.Call(op="*", args=args):
+            out = {(): 1.0}
+            for a in args:
+                pa = _poly(a, var, functions, depth)
+                if pa is None:
+                    return None
+                out = _times(out, pa)
+                if out is None:
+                    return None
+            return out
+        case ast.Call(op="/", args=(num, *dens)) if dens:
+            p = _poly(num, var, functions, depth)
+            for d in dens:
+                if p is None:
+                    return None
+                k = fold(d)
+                if isinstance(k, ast.Num) and not isinstance(k.value, bool) and k.value != 0:
+                    p = {m: c / float(k.value) for m, c in p.items()}
+                elif var in free_vars(d):
+                    return None  # var in a divisor: not a polynomial in var
+                else:
+                    p = _times(p, {((ast.Call("/", (ast.Num(1.0), d)), 1),): 1.0})
+            return p
+        case ast.Call(op=op, args=args) if op in functions and depth < _INLINE:
+            fn = functions[op]
+            if len(args) != len(fn.params):
+                return None
+            return _poly(substitute(fn.body, dict(zip(fn.params, args, strict=True))), var, functions, depth + 1)
+        case ast.Cond(clauses=cs) if var in free_vars(e):
+            for c in cs:
+                test = _decided(c.test)
+                if test is None:
+                    return None
+                if test:
+                    return _poly(c.value, var, functions, depth)
+            return None
+    if var in free_vars(e):
+        return None
+    return {((e, 1),): 1.0}  # an atom: what var does not reach
+
+
+def _decided(test: ast.Expr) -> bool | None:
+    """A `cond` test's truth when it is constant (``(> 1.0 0.0)`` once a control is put
+    in), else None."""
+    if isinstance(test, ast.Sym) and test.name == "t":
+        return True
+    if free_vars(test) or any(op not in FUNCTIONS and op not in _TESTS for op in calls(test)):
+        return None
+    try:
+        return bool(compile_expr(test, FunctionLibrary({}))({}))
+    except Exception:  # noqa: BLE001 - a constant test that faults decides nothing
+        return None

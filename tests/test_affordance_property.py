@@ -60,9 +60,9 @@ TINY = 1e-6  # an affordance this small cannot promise a rise that rounding woul
 
 # domains the learner solves whose learned skills break the promise
 PROPERTY_GAPS: dict[str, str] = {
-    "jerk": "a chain three deep learned by lookahead (no rest point): its affordance promises the "
-    "position's progress two steps on, and one step of the thruster moves only the acceleration "
-    "(docs/learning.md section 7)",
+    "gearbox": "a supporting skill for a chain skill's affordance (the gear that gates the motor), judged one "
+    "step on: its step can raise the motor's graded affordance by a hair while the motor's own gain crosses 0, "
+    "which clips the affordance's veracity to 0 (docs/learning.md section 7)",
 }
 
 

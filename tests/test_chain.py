@@ -7,15 +7,19 @@ from functools import cache
 from pathlib import Path
 
 import pytest
+from click.testing import CliRunner
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from pug.cli import main
 from pug.expr import FunctionLibrary, compile_expr
-from pug.learn.chain import settle
+from pug.learn.analyse import linear_in
+from pug.learn.chain import SHARE, settle
 from pug.learn.retrieve import retrieve
 from pug.learn.target import analyse_target
 from pug.state import Goal
-from pug.syntax.loader import load
+from pug.syntax import ast
+from pug.syntax.loader import load, parse_text
 
 DOMAINS = Path(__file__).parent / "domains"
 
@@ -87,10 +91,102 @@ def test_the_projection_never_stops_short_of_a_braking_run(v, x):
     far = 50.0  # the mark far ahead: the core at rest reads the rest position linearly
     projected = far - 4.0 * (1.0 - rest(p=far, v=v, x=x))
     error = 1.0 - max(0.0, min(1.0, 1.0 - abs(far - x) / 4.0))
-    decel = 0.5 * 0.1 * max(0.01, error)
+    decel = SHARE * 0.1 * max(0.01, error)
     pos, vel = x, v
     for _ in range(100_000):
         if vel <= 0.0:
             break
         pos, vel = pos + vel, max(0.0, vel - decel)
     assert pos <= projected + 1e-9
+
+
+def test_a_chain_three_deep_brings_both_rates_to_rest():
+    """control -> acceleration -> speed -> height (hover.pug): the projection reaches
+    through the speed, which only drift drives, to the acceleration the winch drives;
+    both are at rest where the cage is judged."""
+    kb, target, chain = chain_of("hover", Goal("level-with", ("C1", "F1")))
+    assert chain is not None
+    assert dict(chain.rates) == {"a": 0.0, "v": 0.0}
+    _fn, rest = rest_function(kb, chain)
+    # at rest it is the cage's own core; rising toward the floor, the rest point is higher
+    assert rest(a=0.0, h=3.0, v=0.0, y=1.0) == pytest.approx(0.5)
+    assert rest(a=0.0, h=3.0, v=0.05, y=1.0) > rest(a=0.0, h=3.0, v=0.0, y=1.0)
+    assert rest(a=0.002, h=3.0, v=0.05, y=1.0) > rest(a=0.0, h=3.0, v=0.05, y=1.0)
+    # far too fast, the rest point is past the floor
+    assert rest(a=0.0, h=3.0, v=0.5, y=1.0) < rest(a=0.0, h=3.0, v=0.05, y=1.0)
+
+
+def test_a_one_sided_goal_three_deep_is_judged_at_rest():
+    """jerk.pug: thrust moves only the acceleration, yet the position's rest point
+    moves with it, so the skill's promise is read at that horizon."""
+    kb, _target, chain = chain_of("jerk", Goal("across", ("S1", "L1")))
+    assert chain is not None and dict(chain.rates) == {"a": 0.0, "v": 0.0}
+    _fn, rest = rest_function(kb, chain)
+    assert rest(a=0.01, p=2.0, v=0.0, x=0.0) > rest(a=0.0, p=2.0, v=0.0, x=0.0)
+
+
+def test_the_gate_of_a_chain_skill_is_served_one_step_on(tmp_path):
+    """A supporting skill's target that is already a chain skill's affordance (it reads
+    *parked-rest) is not projected again: projected, coasting looked like it changed
+    what the motor affords and the gear was shifted out while the trolley coasted past
+    the mark (gearbox.pug overshot by 1.7)."""
+    out = tmp_path / "learned.pug"
+    assert CliRunner().invoke(main, ["learn", str(DOMAINS / "gearbox.pug"), "-o", str(out), "-q"]).exit_code == 0
+    kb = load([DOMAINS / "gearbox.pug", out])
+    goal = Goal("affords-motor-plus-to-parked", ("T1", "K1"))
+    target = analyse_target(kb, goal)
+    assert settle(kb, target, retrieve(kb, target, goal.text()), goal.text()) is None
+    parked = analyse_target(kb, Goal("parked", ("T1", "K1")))
+    assert settle(kb, parked, retrieve(kb, parked, "parked"), "parked") is not None
+
+
+def _expr(text: str) -> ast.Expr:
+    module = parse_text(f"(function *f () {text})")
+    return module.forms[0].body
+
+
+@pytest.mark.parametrize(
+    ("text", "var", "slope", "root"),
+    [
+        ("(* 0.2 (- (* 100.0 ?l) ?x))", "x", -0.2, None),  # a lag: the root moves with ?l
+        ("(* 0.25 ?r (- 1.0 ?o))", "o", None, 1.0),  # a gate behind a gate: stops at 1 for any ?r
+        ("(/ (- ?a ?b) 2.0)", "b", -0.5, None),
+        ("(* 0.05 (- ?c 500.0))", "c", 0.05, 500.0),
+        ("(cond ((> 1.0 0.0) (* 0.5 (- 1.0 ?e))) (t (* 0.5 ?e)))", "e", -0.5, 1.0),
+    ],
+)
+def test_linear_in_is_exact(text, var, slope, root):
+    found = linear_in(_expr(text), var, FunctionLibrary({}))
+    assert found is not None
+    assert (found.slope, found.root) == (
+        pytest.approx(slope) if slope is not None else None,
+        pytest.approx(root) if root is not None else None,
+    )
+
+
+@pytest.mark.parametrize(
+    "text", ["(abs ?x)", "(* ?x ?x)", "(/ 1.0 ?x)", "(max 0.0 ?x)", "(* 0.0 ?x)", "(cond ((> ?x 0.0) ?x) (t 0.0))"]
+)
+def test_what_is_not_linear_is_refused(text):
+    """Sampling at 0, 1, 2 took (abs ?x) for linear with root 0; expanded, it is not."""
+    assert linear_in(_expr(text), "x", FunctionLibrary({})) is None
+
+
+def test_a_root_that_moves_with_the_others_is_no_root():
+    found = linear_in(_expr("(- (* ?b ?x) ?a)"), "x", FunctionLibrary({}))
+    assert found is not None and found.slope is None and found.root is None
+
+
+@settings(max_examples=100, deadline=None, derandomize=True, database=None)
+@given(
+    k=st.floats(-5.0, 5.0).filter(lambda k: abs(k) > 1e-3),
+    r=st.floats(-10.0, 10.0),
+    g=st.floats(0.1, 3.0),
+)
+def test_linear_in_finds_any_scaled_root(k, r, g):
+    """k x ?g x (?x - r), with the gate ?g another attribute: root r whatever ?g."""
+    e = ast.Call("*", (ast.Num(k), ast.Var("g"), ast.Call("-", (ast.Var("x"), ast.Num(r)))))
+    found = linear_in(e, "x", FunctionLibrary({}))
+    assert found is not None and found.slope is None and found.root == pytest.approx(r, abs=1e-9)
+    fixed = linear_in(ast.Call("*", (ast.Num(g), e)), "x", FunctionLibrary({}))
+    assert fixed is not None and fixed.root == pytest.approx(r, abs=1e-9)

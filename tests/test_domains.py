@@ -32,8 +32,8 @@ NAMES = [p.stem for p in DOMAINS]
 # domain -> what the learner on main lacks for it (the case of issue 9)
 LEARNER_GAPS: dict[str, str] = {
     "hover": "case 7, a chain three deep to a set-point (control -> acceleration -> speed -> height): the "
-    "rest-point projection brakes one rate that a control drives, not a rate that drift drives from "
-    "another (docs/learning.md section 7)",
+    "projection reaches through both rates, but near the mark section 3.1's step (1 - V) is too weak to brake "
+    "the speed within the goal's region, so it passes the floor and then drifts (docs/learning.md section 7)",
     "primer": "case 7, a control that opens its own gate (a pump primed by its own strokes): one step "
     "gains nothing at prime 0, and the prime, which its affordance reads, is changed only by the control "
     "the task planner has taken higher in the branch (docs/learning.md section 7)",
@@ -80,10 +80,7 @@ STOPS: dict[str, tuple[str, str, str, str, float]] = {
 }
 
 # chains that reach the goal but not without passing the mark (docs/learning.md §7)
-OVERSHOOT_GAPS: dict[str, str] = {
-    "gearbox": "a gated chain to a set-point: the rest point is projected with the error at the level "
-    "as it is, and supports that shift the gear to tune the motor's own affordance make it coast past the mark",
-}
+OVERSHOOT_GAPS: dict[str, str] = {}
 
 
 def _case_marks(name: str, *extra: str) -> list:

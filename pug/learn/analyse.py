@@ -445,34 +445,42 @@ def _changeable(kb: KnowledgeBase, library: FunctionLibrary):
 def _common_root(expr: ast.Expr, var: str | None, library: FunctionLibrary) -> float | None:
     """Where expr, linear in var, crosses 0 whatever the other variables it reads: a
     hatch that swings open as far as its latch is released, ``(* 0.25 ?r (- 1 ?o))``,
-    stops at 1 for every ?r > 0 (a gate behind a gate). The others are tried at a few
-    values, skipping those where the increment vanishes altogether (a lock's
-    ``(- 1 ?e)`` at ?e = 1); a root that moves with them is no landmark."""
-    others = sorted(free_vars(expr) - {var})
+    stops at 1 for every ?r > 0 (a gate behind a gate); a root that moves with them,
+    such as ?a / ?b, is no landmark."""
     if var is None or var not in free_vars(expr):
         return None
-    if not others:
-        return _linear_root(expr, var, library)
-    found = set()
-    for x in (1.0, 0.5, 2.0, -1.0):
-        # each other variable its own value: set all alike, a root such as ?a / ?b
-        # would read as the same (1) every time
-        at = {o: ast.Num(x * (1.0 + 0.31 * k) + 0.17 * k) for k, o in enumerate(others)}
-        root = _linear_root(algebra.substitute(expr, at), var, library)
-        if root is not None:
-            found.add(round(root, 9))
-    return found.pop() if len(found) == 1 else None
+    found = linear_in(expr, var, library)
+    return None if found is None else found.root
 
 
 def _linear_root(expr: ast.Expr, var: str | None, library: FunctionLibrary) -> float | None:
     """Where expr, a function of var alone, crosses 0 if it is linear in var."""
     if var is None or free_vars(expr) != {var}:
         return None
-    fn = compile_expr(expr, library)
-    e0, e1, e2 = (_safe(fn, {var: x}) for x in (0.0, 1.0, 2.0))
-    if e0 is None or e1 is None or e2 is None or abs(e1 - e0) < EPS or abs((e2 - e1) - (e1 - e0)) > 1e-9:
+    found = linear_in(expr, var, library)
+    return None if found is None else found.root
+
+
+@dataclass(frozen=True, slots=True)
+class Linear:
+    """An expression that is exactly slope x var + intercept (`linear_in`)."""
+
+    slope: float | None  # when it is a constant, whatever the other variables
+    root: float | None  # where it crosses 0, when that is the same whatever the others
+
+
+def linear_in(expr: ast.Expr, var: str, library: FunctionLibrary) -> Linear | None:
+    """Whether expr is linear in var, decided exactly by expanding it as a polynomial
+    (`algebra.linear`; user functions read through their bodies), with its slope and
+    root when those are constants; None when it is not linear (or var has no effect)."""
+    found = algebra.linear(expr, var, library.forms)
+    if found is None:
         return None
-    return -e0 / (e1 - e0)
+    slope, intercept = found
+    if algebra.constant(slope, EPS) == 0.0:
+        return None  # var has no effect
+    r = algebra.ratio(intercept, slope) if intercept else 0.0
+    return Linear(algebra.constant(slope), None if r is None else -r + 0.0)  # + 0.0: no -0.0
 
 
 def _landmarks(concept: ast.Concept, library: FunctionLibrary) -> dict[str, list[float | str]]:

@@ -1,32 +1,43 @@
-"""Chains of processes, control -> rate -> level (beyond the paper: §7 "deeper lookahead").
+"""Chains of processes, control -> rate -> ... -> level (beyond the paper: §7 "deeper lookahead").
 
-A *level* is an attribute the target's core reads that only drift changes (processes no
-control drives), by an increment g that reads a *rate* some control changes: a cart's
-position moved by its velocity, a reservoir's level by a gate's opening. In one step a
-control changes only the rate, so a one-step affordance cannot see the level move, and
-a goal that must also stop there (parked at a mark, at rest) is lowered by every step
-that gets the rate going. `settle` judges such a target at its *rest point*: where the
-level comes to rest if, from the state at hand, the rate is brought to its rest value
-R0 (where g vanishes: velocity 0; for clay that hardens above 500 degrees, 500) at a
-constant deceleration a. With g taken at the braking's mean rate, the level moves
+A *level* is an attribute the target's core reads that only drift changes, by an
+increment g reading a *rate*; that rate is driven by a control (a cart's velocity by a
+force) or, deeper, only by drift reading another rate, down to one a control drives
+(height <- speed <- acceleration <- winch). In one step a control changes only the
+innermost rate, so a one-step affordance cannot see the level move. `settle` judges
+such a target at its *rest point*: where the level stops if, from the state at hand,
+the rates are brought to rest one by one, the driven one first, each while the ones
+above it are at rest before and after (its rest value R0: where the increment reading
+it vanishes; velocity 0; for clay that hardens above 500 degrees, 500):
 
-    L_rest = L + g(R) + (|R - R0| / a) * g'((R + R0) / 2)
+* the driven rate ramps to R0 at a constant deceleration a: |R - R0| / a steps;
+* a rate below it is moved by a symmetric swing of the one above (a triangle, an
+  S-curve ...): with the increment linear in the rate above, slope c, moving it by D
+  takes T(D) = 2 T'(P) steps where D = |c| P T'(P), T' the time of the rate above;
+  T(D) = alpha D^beta with beta = 1, 1/2, 1/3 ... down the chain;
+* over each phase every variable below moves by the phase's time x its increment at
+  the mean of the variable above (exact for a linear increment and a symmetric swing).
 
-where g' is g with its clips taken off (as the target's graded core is its veracity
-unclipped, so that heating from cold shows progress), and every rate the core reads is
-R0 there. The deceleration is half the strength the skill's control step would have
-with the rate at rest here (§3.1: |b| x M x (1 - V), b the rate's gain per unit of
-control, a gate on that gain taken open as far as the knowledge lets it): under
-§3.1 the braking weakens in proportion to the remaining error, and a
-constant deceleration reaches the same stopping point as one proportional to the
-distance left when it is half the initial one (v^2 = 2 (c e / 2) e = c e^2). The
-projection ignores the rate's own drift (friction helps braking). A level whose increment
-reads the level itself linearly, with slope -1 <= s < 0 (a bulb's brightness following
-its dimmer), needs no braking: held at any rate it comes to rest where its increment
-vanishes, L_rest = L + g'/(-s), the rates as they are. The core at the rest
-point becomes the function ``*T-rest``; the analysis then runs on it as on any core, so
-an affordance > 0 promises that one executed step raises the target at its rest point
-(docs/semantics.md, §4 "Chains"). Pure: returns a new `Target` and its retrieval.
+For control -> rate -> level this is L_rest = L + g(R) + (|R - R0| / a) x g'((R +
+R0) / 2), g' being g with its clips taken off (as the target's graded core is its
+veracity unclipped, so that heating from cold shows progress). The deceleration is
+SHARE (1/4) of the strength the skill's control step would have with the rates at rest
+here (§3.1: |b| x M x (1 - V), b the rate's gain per unit of control, a gate on that
+gain taken open as far as the knowledge lets it). Under §3.1 the braking weakens in
+proportion to the remaining error; a constant deceleration of half the initial one
+would stop exactly where that braking does, but then a braking step at full strength
+only holds the rest point where it is (its rate of change is v (2 - 1 / share)), so
+coasting and rounding push it past the mark; at a quarter a braking step pulls it back.
+A driven rate's own drag (``(* -0.1 ?s)``, slope -k) brakes too: the ramp's
+deceleration is a + k |R - R0| / 2, exact for braking alone and for drag alone. A
+level whose increment reads the level itself linearly, with slope -1 <= s < 0 (a
+bulb's brightness following its dimmer), needs no braking: held at any rate it comes
+to rest where its increment vanishes, L_rest = L + g'/(-s), the rates as they are.
+The core at the rest point becomes the function ``*T-rest``; the analysis then runs
+on it as on any core, so an affordance > 0 promises that one executed step raises the
+target at its rest point (docs/semantics.md, §4 "Chains"). A target that already
+reads a rest point (a chain skill's affordance, served by a gate's skill) is not
+projected again. Pure: returns a new `Target` and its retrieval.
 """
 
 from __future__ import annotations
@@ -45,6 +56,9 @@ from pug.scope import free_vars
 from pug.syntax import ast
 
 FLOOR = 0.01  # the least error signal 1 - V the projection brakes with (V = 1 would never stop)
+# the share of the control's strength the projection brakes with: below 1/2, so that
+# braking at full strength moves the rest point back (module docstring)
+SHARE = 0.25
 NO_BRAKE = 1e-12  # the deceleration of a control whose gate is shut: no braking, no fault
 
 
@@ -76,19 +90,15 @@ class Chain:
         return dataclasses.replace(choice, umax=float(f"{best:.6g}")) if best > 0.0 else choice
 
 
+MAX_DEPTH = 4  # rates between a level and the control that drives the last of them
+
+
 def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: str) -> Chain | None:
     """The target judged at its rest point, or None when it reads no level of a chain."""
     levels = _levels(target, retrieval)
-    if not levels:
+    if not levels or _at_horizon(kb, target):
         return None
-    ahead = lookahead(target, retrieval.elements, {v: [g] for v, g in levels.items()}, retrieval.taken)
-    deeper = retrieve(kb, ahead, goal_text)  # what changes the rates the levels' drift reads
     library = FunctionLibrary(kb.functions)
-    rates: dict[str, str] = {}  # level -> its rate
-    graded: dict[str, ast.Expr] = {}  # level -> its increment unclipped
-    at_rest: dict[str, ast.Expr] = {}  # rate -> its value at rest
-    strength: list[ast.Expr] = []
-    gates = _gate_spans(kb, library)
     lags: dict[str, ast.Expr] = {}  # level -> its rest point with the rates held
     for level, g in list(levels.items()):
         slope = _relaxation(_unclipped(g), level, library)
@@ -97,17 +107,54 @@ def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: s
             # itself where its increment vanishes, the rates held as they are
             lags[level] = ast.Call("+", (ast.Var(level), ast.Call("/", (_unclipped(g), ast.Num(-slope)))))
             del levels[level]
-    for level, g in levels.items():
-        candidates = [r for r in sorted(free_vars(g) - {level}) if _gains(deeper, r)]
-        if len(candidates) != 1:
-            return None  # a drift reading several driven rates: beyond this projection
-        rate = rates[level] = candidates[0]
-        graded[level] = _unclipped(g)
-        at_rest[rate] = ast.Num(_root(graded[level], rate, library))
-        strength += [_opened(step, deeper, gates, library) for step in _gains(deeper, rate)]
+    # follow each level's drift down, rate by rate, to a rate some control drives
+    chains = {level: [level] for level in levels}
+    increments = dict(levels)  # every variable of a chain but the driven rate -> its increment
+    ahead, deeper, open_ = target, retrieval, dict(levels)
+    strength: list[ast.Expr] = []
+    friction: dict[str, float] = {}  # driven rate -> the share of it its own drift takes off a step
+    gates = _gate_spans(kb, library)
+    for _depth in range(MAX_DEPTH):
+        ahead = lookahead(ahead, deeper.elements, {v: [g] for v, g in open_.items()}, deeper.taken)
+        deeper = retrieve(kb, ahead, goal_text)  # what changes the rates the drift reads
+        open_ = {}
+        for path in chains.values():
+            if path[-1] not in increments:
+                continue  # ends at a driven rate
+            candidates = [r for r in sorted(free_vars(increments[path[-1]]) - {path[-1]}) if _changed(deeper, r)]
+            if len(candidates) != 1 or candidates[0] in path:
+                return None  # a drift reading several changed rates: beyond this projection
+            rate = candidates[0]
+            path.append(rate)
+            if _gains(deeper, rate):
+                friction[rate] = _friction(deeper, rate, library)
+                for step in _gains(deeper, rate):
+                    opened = _opened(step, deeper, gates, library)
+                    if opened not in strength:
+                        strength.append(opened)
+            else:
+                drift = _drift(deeper, rate)
+                if drift is None:
+                    return None
+                increments[rate] = open_[rate] = drift
+        if not open_:
+            break
+    else:
+        return None  # deeper than MAX_DEPTH
+    # a level that is a rate of another level's chain (a speed the height reads too)
+    # comes to rest with that chain
+    inner = {rate for path in chains.values() for rate in path[1:]}
+    chains = {level: path for level, path in chains.items() if level not in inner}
+    at_rest: dict[str, ast.Expr] = {}  # each rate -> its value at rest
+    for path in chains.values():
+        for upper, rate in zip(path, path[1:], strict=False):
+            at_rest[rate] = ast.Num(_root(_unclipped(increments[upper]), rate, library))
     mapping: dict[str, ast.Expr] = {**at_rest, **lags}
-    if levels:
-        mapping.update(_braked(target, levels, rates, graded, at_rest, strength))
+    if chains:
+        projected = _braked(target, chains, increments, at_rest, strength, friction, library)
+        if projected is None:
+            return None
+        mapping.update(projected)
     core = algebra.fold(algebra.substitute(target.core, mapping))
     core, functions = _as_function(kb, target, core)
     rest = _with_core(target, core, deeper.elements, deeper.taken, functions)
@@ -115,28 +162,104 @@ def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: s
     return Chain(rest, retrieve(kb, rest, goal_text), rest_rates)
 
 
-def _braked(target, levels, rates, graded, at_rest, strength) -> dict[str, ast.Expr]:
-    """Each integrating level -> where it stops when its rate is braked to rest at the
-    constant deceleration the control's strength gives (the module's docstring)."""
+def _at_horizon(kb: KnowledgeBase, target: Target) -> bool:
+    """Whether the target already judges a chain at its rest point: a chain skill's
+    affordance, which a supporting skill (a gear that gates the motor) serves one step
+    on; projected again, coasting would look like it changes what the motor affords."""
+    concept = target.concept
+    exprs = [b.expr for b in concept.binds] + ([concept.veracity] if concept.veracity is not None else [])
+    return any(op.endswith("-rest") and op in kb.functions for e in exprs for op in algebra.calls(e))
+
+
+def _braked(target, chains, increments, at_rest, strength, friction, library) -> dict[str, ast.Expr] | None:
+    """Each level -> where it stops when the rates of its chain are brought to rest one
+    by one, the one the control drives first (the module's docstring)."""
     error = ast.Call("-", (ast.Num(1.0), algebra.substitute(target.veracity, at_rest)))
     decel = ast.Call(
         "*",
-        (ast.Num(0.5), _max(strength), ast.Call("max", (ast.Num(FLOOR), error))),
+        (ast.Num(SHARE), _max(strength), ast.Call("max", (ast.Num(FLOOR), error))),
     )
     if not all(isinstance(g, ast.Num) for g in strength):
         # a strength a shut gate with no known stop brings to 0 here: no braking, so
         # the rest point runs off as far as the floor lets it (at rest, nowhere)
         decel = ast.Call("max", (ast.Num(NO_BRAKE), decel))
     mapping: dict[str, ast.Expr] = {}
-    for level, g in levels.items():
-        r, r0 = ast.Var(rates[level]), at_rest[rates[level]]
-        # how far the rate is from rest, and its mean while braking (R / 2 when R0 = 0)
-        left = ast.Call("abs", (ast.Call("-", (r, r0)) if r0.value else r,))
-        mean = ast.Call("*", (ast.Num(0.5), ast.Call("+", (r, r0)) if r0.value else r))
-        half = algebra.substitute(graded[level], {r.name: mean})
-        braking = ast.Call("/", (ast.Call("*", (left, half)), decel))
-        mapping[level] = ast.Call("+", (ast.Var(level), g, braking))
+    for level, path in chains.items():
+        state: dict[str, ast.Expr] = {v: ast.Var(v) for v in path}
+        # one step as things are, then the rates brought to rest, the driven one first
+        state.update({v: ast.Call("+", (ast.Var(v), increments[v])) for v in path[:-1]})
+        # time(delta): steps to move the j-th rate by delta and leave every rate above
+        # it at rest; the driven rate ramps at the deceleration, each one below it by
+        # a symmetric swing of the one above (a triangle, an S-curve, ...)
+        alpha, beta = ast.Call("/", (ast.Num(1.0), decel)), 1.0
+        times: dict[str, tuple[ast.Expr, float]] = {path[-1]: (alpha, beta)}
+        for upper, rate in reversed(list(zip(path[1:], path[2:], strict=False))):
+            slope = _slope(increments[upper], rate, library)
+            if slope is None:
+                return None  # a middle link that is not linear in the rate it reads
+            # delta = |slope| x peak x time(peak): peak = (delta / (|slope| alpha))^(1 / (1 + beta))
+            alpha = ast.Call(
+                "*",
+                (
+                    ast.Num(2.0),
+                    alpha,
+                    ast.Call("expt", (ast.Call("*", (ast.Num(abs(slope)), alpha)), ast.Num(-beta / (1.0 + beta)))),
+                ),
+            )
+            beta = beta / (1.0 + beta)
+            times[upper] = (alpha, beta)
+        for j in range(len(path) - 1, 0, -1):
+            rate, r0 = path[j], at_rest[path[j]]
+            start = state[rate]
+            left = ast.Call("abs", (ast.Call("-", (start, r0)) if r0.value else start,))
+            a, b = times[rate]
+            if friction.get(rate):
+                # the driven rate's own drag brakes too: at the phase's mean rate, so
+                # exact both for braking alone and for drag alone (coasting to rest)
+                time = ast.Call(
+                    "/", (left, ast.Call("+", (decel, ast.Call("*", (ast.Num(0.5 * friction[rate]), left)))))
+                )
+            elif b == 1.0:
+                time = ast.Call("*", (a, left))
+            else:
+                time = ast.Call("*", (a, ast.Call("expt", (left, ast.Num(b)))))
+            # every variable below moves at its increment, read at the mean of the one
+            # above over this phase (exact for a linear increment and a symmetric swing)
+            old, new = start, r0
+            moved: dict[str, ast.Expr] = {rate: r0}
+            for i in range(j - 1, -1, -1):
+                below = path[i]
+                mean = ast.Call("*", (ast.Num(0.5), ast.Call("+", (old, new)) if new != ast.Num(0.0) else old))
+                g = algebra.substitute(_unclipped(increments[below]), {**state, path[i + 1]: mean})
+                old, new = state[below], ast.Call("+", (state[below], ast.Call("*", (time, g))))
+                moved[below] = new
+            state.update(moved)
+        mapping[level] = state[level]
     return mapping
+
+
+def _changed(retrieval: Retrieval, var: str) -> bool:
+    return any(v == var for inst in retrieval.instances for v, _d in inst.increments)
+
+
+def _friction(retrieval: Retrieval, rate: str, library: FunctionLibrary) -> float:
+    """k when the rate's own drift takes k x its value off each step, 0 < k <= 1 (a
+    drum's drag, ``(* -0.1 ?s)``); else 0 (no drift, or one that pushes it)."""
+    drift = [d for inst in retrieval.instances if not inst.controls for v, d in inst.increments if v == rate]
+    if not drift:
+        return 0.0
+    found = analyse.linear_in(_unclipped(ast.Call("+", tuple(drift))), rate, library)
+    if found is None or found.slope is None or found.root != 0.0 or not -1.0 <= found.slope < 0.0:
+        return 0.0
+    return -found.slope
+
+
+def _drift(retrieval: Retrieval, var: str) -> ast.Expr | None:
+    """The summed increment of `var` when only drift changes it, else None."""
+    changers = [(inst, d) for inst in retrieval.instances for v, d in inst.increments if v == var]
+    if not changers or any(inst.controls for inst, _d in changers):
+        return None
+    return algebra.fold(ast.Call("+", tuple(d for _inst, d in changers))) if len(changers) > 1 else changers[0][1]
 
 
 def _levels(target: Target, retrieval: Retrieval) -> dict[str, ast.Expr]:
@@ -213,39 +336,28 @@ def _root(g: ast.Expr, rate: str, library: FunctionLibrary) -> float:
     the rate alone (the cart stops at velocity 0, the clay at 500 degrees); else 0."""
     if free_vars(g) != {rate}:
         return 0.0
-    fn = compile_expr(g, library)
-    try:
-        e0, e1, e2 = (float(fn({rate: x})) for x in (0.0, 1.0, 2.0))
-    except (ArithmeticError, ValueError, TypeError):
-        return 0.0
-    if abs(e1 - e0) < 1e-12 or abs((e2 - e1) - (e1 - e0)) > 1e-9:
-        return 0.0
-    return -e0 / (e1 - e0) + 0.0  # + 0.0: no -0.0 in the learned file
+    found = analyse.linear_in(g, rate, library)
+    return found.root if found is not None and found.root is not None else 0.0
+
+
+def _slope(g: ast.Expr, rate: str, library: FunctionLibrary) -> float | None:
+    """The constant slope of an increment in the rate it reads (a speed's increment
+    ``?a`` in the acceleration: 1), or None when it is not linear with one."""
+    found = analyse.linear_in(_unclipped(g), rate, library)
+    return None if found is None else found.slope
 
 
 def _relaxation(g: ast.Expr, level: str, library: FunctionLibrary) -> float | None:
     """The slope of the level's increment in the level itself, when the increment reads
-    the level, is linear in it and the slope is a negative constant (a first-order lag:
-    a bulb's brightness following its dimmer, ``(* 0.2 (- (* 100 ?l) ?x))``, slope
-    -0.2); else None. Sampled at a few values of the other variables."""
-    others = sorted(free_vars(g) - {level})
-    if level not in free_vars(g) or not others:
+    the level and something else, is linear in the level and the slope is a negative
+    constant, -1 <= s < 0 (a first-order lag: a bulb's brightness following its
+    dimmer, ``(* 0.2 (- (* 100 ?l) ?x))``, slope -0.2); else None."""
+    if level not in free_vars(g) or not free_vars(g) - {level}:
         return None
-    fn = compile_expr(g, library)
-    slopes = set()
-    for k, base in enumerate((0.0, 0.37, 1.9)):
-        env = {v: base + 0.13 * i for i, v in enumerate(others)}
-        try:
-            e0, e1, e2 = (float(fn({**env, level: x})) for x in (0.0, 1.0, 2.0 + k))
-        except (ArithmeticError, ValueError, TypeError):
-            return None
-        slope = e1 - e0
-        if abs((e2 - e1) - (1.0 + k) * slope) > 1e-9 * max(1.0, abs(e2)):
-            return None
-        slopes.add(round(slope, 9))
-    if len(slopes) != 1 or (slope := slopes.pop()) >= -1e-12 or slope <= -1.0 - 1e-12:
+    found = analyse.linear_in(g, level, library)
+    if found is None or found.slope is None or not -1.0 - 1e-12 < found.slope < -1e-12:
         return None  # a growth, a varying slope, or a step that overshoots its rest
-    return slope
+    return found.slope
 
 
 def _max(exprs: list[ast.Expr]) -> ast.Expr:
