@@ -198,6 +198,20 @@ def fold(e: ast.Expr) -> ast.Expr:
     return e
 
 
+def unclipped(e: ast.Expr) -> ast.Expr:
+    """An increment with its clips taken off, as a target's graded core is its veracity
+    unclipped: clay that hardens only above 500 degrees, ``(max 0 (/ (- ?c 500) 100))``,
+    reads ``(/ (- ?c 500) 100)``, so heating from cold shows progress; water fed from a
+    header, ``(max 0.0 (- ?a ?l))``, stops where ``(- ?a ?l)`` does."""
+    match e:
+        case ast.Call(op="min" | "max" | "clamp"):
+            core = graded_core(e)
+            return unclipped(core) if core != e else e
+        case ast.Call(op=op, args=args):
+            return ast.Call(op, tuple(unclipped(a) for a in args))
+    return e
+
+
 def clip01(e: ast.Expr) -> ast.Expr:
     """``(max 0.0 (min 1.0 e))``: a veracity as belief processing clips it."""
     return ast.Call("max", (ast.Num(0.0), ast.Call("min", (ast.Num(1.0), e))))
@@ -343,6 +357,9 @@ def _poly(e: ast.Expr, var: str, functions: Mapping[str, ast.Function], depth: i
             return None
     if var in free_vars(e):
         return None
+    value = _evaluated(e)
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return {(): float(value)}  # a constant call, (max 0.0 1.0)
     return {((e, 1),): 1.0}  # an atom: what var does not reach
 
 
@@ -351,9 +368,16 @@ def _decided(test: ast.Expr) -> bool | None:
     in), else None."""
     if isinstance(test, ast.Sym) and test.name == "t":
         return True
-    if free_vars(test) or any(op not in FUNCTIONS and op not in _TESTS for op in calls(test)):
+    value = _evaluated(test)
+    return None if value is None else bool(value)
+
+
+def _evaluated(e: ast.Expr) -> object | None:
+    """The value of an expression that reads no variable and calls only built-in
+    functions and operators; None for any other (or one that faults)."""
+    if free_vars(e) or any(op not in FUNCTIONS and op not in _TESTS for op in calls(e)):
         return None
     try:
-        return bool(compile_expr(test, FunctionLibrary({}))({}))
-    except Exception:  # noqa: BLE001 - a constant test that faults decides nothing
+        return compile_expr(e, FunctionLibrary({}))({})
+    except Exception:  # noqa: BLE001 - a constant that faults decides nothing
         return None

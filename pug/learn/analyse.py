@@ -449,15 +449,16 @@ def _common_root(expr: ast.Expr, var: str | None, library: FunctionLibrary) -> f
     such as ?a / ?b, is no landmark."""
     if var is None or var not in free_vars(expr):
         return None
-    found = linear_in(expr, var, library)
+    found = linear_in(algebra.unclipped(expr), var, library)
     return None if found is None else found.root
 
 
 def _linear_root(expr: ast.Expr, var: str | None, library: FunctionLibrary) -> float | None:
-    """Where expr, a function of var alone, crosses 0 if it is linear in var."""
+    """Where expr, a function of var alone, crosses 0 if it is linear in var once its
+    clips are off (feeding ``(max 0.0 (- 11.2 ?l))`` stops at 11.2)."""
     if var is None or free_vars(expr) != {var}:
         return None
-    found = linear_in(expr, var, library)
+    found = linear_in(algebra.unclipped(expr), var, library)
     return None if found is None else found.root
 
 

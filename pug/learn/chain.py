@@ -101,11 +101,11 @@ def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: s
     library = FunctionLibrary(kb.functions)
     lags: dict[str, ast.Expr] = {}  # level -> its rest point with the rates held
     for level, g in list(levels.items()):
-        slope = _relaxation(_unclipped(g), level, library)
+        slope = _relaxation(algebra.unclipped(g), level, library)
         if slope is not None:
             # the level relaxes toward a function of the rates: it comes to rest by
             # itself where its increment vanishes, the rates held as they are
-            lags[level] = ast.Call("+", (ast.Var(level), ast.Call("/", (_unclipped(g), ast.Num(-slope)))))
+            lags[level] = ast.Call("+", (ast.Var(level), ast.Call("/", (algebra.unclipped(g), ast.Num(-slope)))))
             del levels[level]
     # follow each level's drift down, rate by rate, to a rate some control drives
     chains = {level: [level] for level in levels}
@@ -145,10 +145,11 @@ def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: s
     # comes to rest with that chain
     inner = {rate for path in chains.values() for rate in path[1:]}
     chains = {level: path for level, path in chains.items() if level not in inner}
+    lags = {level: rest for level, rest in lags.items() if level not in inner}
     at_rest: dict[str, ast.Expr] = {}  # each rate -> its value at rest
     for path in chains.values():
         for upper, rate in zip(path, path[1:], strict=False):
-            at_rest[rate] = ast.Num(_root(_unclipped(increments[upper]), rate, library))
+            at_rest[rate] = ast.Num(_root(algebra.unclipped(increments[upper]), rate, library))
     mapping: dict[str, ast.Expr] = {**at_rest, **lags}
     if chains:
         projected = _braked(target, chains, increments, at_rest, strength, friction, library)
@@ -230,7 +231,7 @@ def _braked(target, chains, increments, at_rest, strength, friction, library) ->
             for i in range(j - 1, -1, -1):
                 below = path[i]
                 mean = ast.Call("*", (ast.Num(0.5), ast.Call("+", (old, new)) if new != ast.Num(0.0) else old))
-                g = algebra.substitute(_unclipped(increments[below]), {**state, path[i + 1]: mean})
+                g = algebra.substitute(algebra.unclipped(increments[below]), {**state, path[i + 1]: mean})
                 old, new = state[below], ast.Call("+", (state[below], ast.Call("*", (time, g))))
                 moved[below] = new
             state.update(moved)
@@ -248,7 +249,7 @@ def _friction(retrieval: Retrieval, rate: str, library: FunctionLibrary) -> floa
     drift = [d for inst in retrieval.instances if not inst.controls for v, d in inst.increments if v == rate]
     if not drift:
         return 0.0
-    found = analyse.linear_in(_unclipped(ast.Call("+", tuple(drift))), rate, library)
+    found = analyse.linear_in(algebra.unclipped(ast.Call("+", tuple(drift))), rate, library)
     if found is None or found.slope is None or found.root != 0.0 or not -1.0 <= found.slope < 0.0:
         return 0.0
     return -found.slope
@@ -318,19 +319,6 @@ def _opened(step: ast.Expr, retrieval: Retrieval, gates, library: FunctionLibrar
     return ast.Num(float(f"{best:.6g}")) if best > 0.0 else step
 
 
-def _unclipped(e: ast.Expr) -> ast.Expr:
-    """An increment with its clips taken off, as a target's graded core is its veracity
-    unclipped (pug/algebra.py): clay that hardens only above 500 degrees, ``(max 0 (/ (-
-    ?c 500) 100))``, reads ``(/ (- ?c 500) 100)``, so heating from cold shows progress."""
-    match e:
-        case ast.Call(op="min" | "max" | "clamp"):
-            core = algebra.graded_core(e)
-            return _unclipped(core) if core != e else e
-        case ast.Call(op=op, args=args):
-            return ast.Call(op, tuple(_unclipped(a) for a in args))
-    return e
-
-
 def _root(g: ast.Expr, rate: str, library: FunctionLibrary) -> float:
     """The rate at which the level's unclipped increment vanishes, when it is linear in
     the rate alone (the cart stops at velocity 0, the clay at 500 degrees); else 0."""
@@ -343,7 +331,7 @@ def _root(g: ast.Expr, rate: str, library: FunctionLibrary) -> float:
 def _slope(g: ast.Expr, rate: str, library: FunctionLibrary) -> float | None:
     """The constant slope of an increment in the rate it reads (a speed's increment
     ``?a`` in the acceleration: 1), or None when it is not linear with one."""
-    found = analyse.linear_in(_unclipped(g), rate, library)
+    found = analyse.linear_in(algebra.unclipped(g), rate, library)
     return None if found is None else found.slope
 
 
