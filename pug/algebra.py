@@ -212,6 +212,27 @@ def unclipped(e: ast.Expr) -> ast.Expr:
     return e
 
 
+def pieces(e: ast.Expr, limit: int = 64) -> list[ast.Expr]:
+    """e with every ``min``/``max``/``clamp`` replaced by one of its arguments, each
+    choice once: the pieces of a piecewise expression. A clamped gate,
+    ``(- (min 1 (max 0 (+ ?o ?w))) ?o)``, has the piece ``(- 1 ?o)``, which says where
+    it stops. [] when there are more than `limit` pieces."""
+    match e:
+        case ast.Call(op="min" | "max" | "clamp", args=args):
+            out = [p for a in args for p in pieces(a, limit)]
+        case ast.Call(op=op, args=args):
+            out = [ast.Call(op, ())]
+            for a in args:
+                ps = pieces(a, limit)
+                out = [ast.Call(op, (*c.args, p)) for c in out for p in ps]
+                if not ps or len(out) > limit:
+                    return []
+        case _:
+            # a cond is taken whole: which clause holds is a test, not a choice of value
+            return [e]
+    return out if len(out) <= limit else []
+
+
 def clip01(e: ast.Expr) -> ast.Expr:
     """``(max 0.0 (min 1.0 e))``: a veracity as belief processing clips it."""
     return ast.Call("max", (ast.Num(0.0), ast.Call("min", (ast.Num(1.0), e))))

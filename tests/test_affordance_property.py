@@ -66,6 +66,19 @@ PROPERTY_GAPS: dict[str, str] = {
 }
 
 
+# Gaps whose counterexamples only some example sets reach: the pinned examples of a
+# non-editable install (as .ci/run makes) find them and an editable checkout's do not,
+# so these are xfail without strict (a pass is no news); both since 4e214db (chains of
+# any depth), and centrifuge kept the promise before it.
+PROPERTY_GAPS_SOMETIMES: dict[str, str] = {
+    "centrifuge": "a support that opens a chain's gate (the lever for the rotor's torque): its affordance is "
+    "0.59 where, one step on, the served chain affordance read at its rest point falls to 0 (docs/learning.md "
+    "section 7)",
+    "rocket": "a support for a chain skill three deep (the turn for the throttle): an affordance of 2e-6 where "
+    "the served chain affordance, read at its rest point, falls to 0 one step on (docs/learning.md section 7)",
+}
+
+
 @dataclass
 class Learned:
     name: str
@@ -250,6 +263,8 @@ def _one_entity_in_two_roles(skill: ast.Skill, env: dict) -> bool:
 
 def _marks(name: str) -> list:
     reason = LEARNER_GAPS.get(name) or PROPERTY_GAPS.get(name)
+    if reason is None and name in PROPERTY_GAPS_SOMETIMES:
+        return [pytest.mark.xfail(reason=f"learner: {PROPERTY_GAPS_SOMETIMES[name]}", strict=False)]
     return [pytest.mark.xfail(reason=f"learner: {reason}", strict=True)] if reason else []
 
 

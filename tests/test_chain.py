@@ -190,3 +190,31 @@ def test_linear_in_finds_any_scaled_root(k, r, g):
     assert found is not None and found.slope is None and found.root == pytest.approx(r, abs=1e-9)
     fixed = linear_in(ast.Call("*", (ast.Num(g), e)), "x", FunctionLibrary({}))
     assert fixed is not None and fixed.root == pytest.approx(r, abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("text", "roots"),
+    [
+        ("(- (clamp (+ ?g 0.1) 0.0 1.0) ?g)", [1.0]),  # raised, the gate stops at its top
+        ("(- (clamp (+ ?g -0.1) 0.0 1.0) ?g)", [0.0]),  # let down, at its foot
+        ("(- (min 1.0 (max 0.0 (+ ?g 0.2))) ?g)", [1.0]),
+        ("(min (- 1.0 ?g) 0.2)", [1.0]),  # a piece vanishes where the whole does
+        ("(- (min 3.0 (+ ?g 0.5)) ?g)", [3.0]),
+        ("(+ (max ?g 0.0) 0.5)", []),  # the piece ?g + 0.5 vanishes at -0.5, the whole does not
+        ("(max 0.1 ?g)", []),  # never 0
+    ],
+)
+def test_a_clamped_increment_stops_where_a_piece_and_the_whole_vanish(text, roots):
+    """An increment that clamps itself has no root unclipped (0.1 a cycle for ever): the
+    stops are the roots of its pieces at which the whole increment is 0 (sluice-clamp)."""
+    from pug.learn.analyse import _piece_roots
+
+    assert _piece_roots(_expr(text), "g", FunctionLibrary({})) == pytest.approx(roots)
+
+
+def test_pieces_choose_one_argument_of_each_clip():
+    from pug import algebra
+
+    found = {str(p) for p in algebra.pieces(_expr("(+ (min ?a 1.0) (max ?b 0.0 2.0))"))}
+    assert len(found) == 6
+    assert algebra.pieces(_expr("(+ " + " ".join(f"(min ?x{i} 0.0)" for i in range(7)) + ")")) == []

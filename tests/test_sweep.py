@@ -266,6 +266,9 @@ def test_a_stopped_sweep_keeps_the_rows_finished_so_far_and_says_so_in_one_line(
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,  # its own process group, as a terminal's foreground job has
+        # a suite started in the background (`cmd &`) ignores SIGINT, and children inherit
+        # that; a terminal's foreground job does not
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     log = out / "results.jsonl"
     deadline = time.monotonic() + 120

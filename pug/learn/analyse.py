@@ -360,10 +360,31 @@ def _stops(retrieval: Retrieval, fixed: dict[str, float], library: FunctionLibra
             for cvar, control in inst.controls:
                 for u in (control.max, -control.max):
                     at = {**known, **{v: ast.Num(u if v == cvar else 0.0) for v, _c in inst.controls}}
-                    root = _linear_root(algebra.substitute(delta, at), var, library)
-                    if root is not None:
-                        out.setdefault(var, []).append(root)
+                    step = algebra.substitute(delta, at)
+                    root = _linear_root(step, var, library)
+                    found = [root] if root is not None else _piece_roots(step, var, library)
+                    if found:
+                        out.setdefault(var, []).extend(found)
     return out
+
+
+def _piece_roots(expr: ast.Expr, var: str | None, library: FunctionLibrary) -> list[float]:
+    """Where expr, a function of var alone whose unclipped reading has no root, is 0:
+    the roots of its linear pieces (`algebra.pieces`) at which expr itself vanishes. A
+    gate clamped to [0, 1] by its own increment, ``(- (min 1 (max 0 (+ ?o 0.2))) ?o)``,
+    stops at 1 (docs/learning.md, "The reachable range")."""
+    if var is None or free_vars(expr) != {var}:
+        return []
+    whole = compile_expr(expr, library)
+    roots = []
+    for piece in algebra.pieces(expr):
+        found = linear_in(piece, var, library)
+        if found is None or found.root is None or not math.isfinite(found.root):
+            continue
+        value = _safe(whole, {var: found.root})
+        if value is not None and abs(value) <= EPS and found.root not in roots:
+            roots.append(found.root)
+    return roots
 
 
 def _reach(step: ast.Expr, reads: dict[str, tuple[str, str]], spans, library: FunctionLibrary) -> float:
@@ -436,9 +457,11 @@ def _changeable(kb: KnowledgeBase, library: FunctionLibrary):
                         at = algebra.substitute(expr, {k: ast.Num(u if k == c else 0.0) for k in ctl_max})
                         if c in free_vars(expr) and self_var not in free_vars(rate) and rate != ast.Num(0.0):
                             free.setdefault(key, []).append((algebra.fold(at), reads))
-                        root = _common_root(algebra.substitute(expr, {c: ast.Num(u)}), self_var, library)
-                        if root is not None:
-                            roots.setdefault(key, []).append(root)
+                        at_u = algebra.substitute(expr, {c: ast.Num(u)})
+                        root = _common_root(at_u, self_var, library)
+                        found = [root] if root is not None else _piece_roots(at_u, self_var, library)
+                        if found:
+                            roots.setdefault(key, []).extend(found)
     return changeable, free, roots
 
 

@@ -79,16 +79,20 @@ def analyse_target(kb: KnowledgeBase, goal: Goal) -> Target:
     reads = reads_of(core, concept.elements)
     if not reads:
         raise LearningFailure(f"{goal.text()}: the veracity of '{concept.name}' reads no attribute of its elements")
+    return _target(concept, goal.negated, head_ids, core, veracity, elements, reads, taken, functions)
+
+
+def _target(concept, negated, head_ids, core, veracity, elements, reads, taken, functions) -> Target:
     return Target(
         concept=concept,
-        negated=goal.negated,
+        negated=negated,
         head_ids=head_ids,
         core=core,
         veracity=veracity,
         elements=elements,
         reads=tuple((v, i, a) for v, (i, a) in sorted(reads.items())),
         taken=frozenset(taken),
-        functions=functions,
+        functions=tuple(functions),
     )
 
 
@@ -110,17 +114,7 @@ def _negated_conjunction(kb: KnowledgeBase, goal: Goal, concept: ast.Concept, he
     reads = reads_of(core, elements)
     if not reads:
         raise LearningFailure(f"{goal.text()}: the conditions of '{concept.name}' read no attribute")
-    return Target(
-        concept=concept,
-        negated=True,
-        head_ids=head_ids,
-        core=core,
-        veracity=veracity,
-        elements=elements,
-        reads=tuple((v, i, a) for v, (i, a) in sorted(reads.items())),
-        taken=frozenset(taken),
-        functions=tuple(dict.fromkeys((*functions, *more))),
-    )
+    return _target(concept, True, head_ids, core, veracity, elements, reads, taken, dict.fromkeys((*functions, *more)))
 
 
 def is_affordance(kb: KnowledgeBase, concept: ast.Concept) -> bool:
