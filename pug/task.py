@@ -263,6 +263,14 @@ class TaskPlanner:
         # the left) is it a retrieval failure, and the learner may add §4.4's
         # "analogous skill with -"; learning it first made a robot whose target starts
         # behind it learn to back all the way (docs/semantics.md §4).
+        if learner is not None and goal.negated:
+            # a danger to keep away from learns the other sign first, as before: taking a
+            # waiting skill's conditions there left the margin's move pulling against the
+            # approach (obstacles seeds 409, 490, 772, 934; docs/semantics.md §4)
+            self._fail(node, goal, where)
+            if learner(goal, state, used, where):
+                self.learned = True
+                return node
         fallback = None
         for a, i in scored:
             opt = IntentionNode(i, a, False, self.subgoals(i, state, depth, used, path, where))
@@ -273,7 +281,7 @@ class TaskPlanner:
             fallback = fallback or opt
         if self.learned:
             return node  # a subgoal just learned something: plan again before judging
-        if learner is not None:
+        if learner is not None and not goal.negated:
             self._fail(node, goal, where)
             if learner(goal, state, used, where):
                 self.learned = True

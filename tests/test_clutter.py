@@ -89,6 +89,17 @@ def test_the_backing_squeezes_of_clutter_are_gone(seed):
     assert row["min_clearance"] >= 0.05
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [490, 772])
+def test_a_danger_still_learns_the_other_sign_first(seed):
+    """Taking a waiting skill's conditions before the other sign is for achievement
+    goals only: for (not (robot-too-close ...)) it left the margin's move pulling
+    against the approach (490: controls cancel) or nothing running (772)."""
+    row = run_instance(Spec(str(bundled("scenarios/families/obstacles.pug")), seed=seed), 0)
+    assert row["achieved"], row
+    assert row["collisions"] == 0
+
+
 def test_a_target_behind_past_obstacles_is_approached_forward_with_a_margin(tmp_path):
     """The forward approach past obstacles keeps the margin (a behind start with two
     obstacles on the way)."""
