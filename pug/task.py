@@ -262,15 +262,12 @@ class TaskPlanner:
         # skill that can be helped. Only when none can (a right turn for an object on
         # the left) is it a retrieval failure, and the learner may add §4.4's
         # "analogous skill with -"; learning it first made a robot whose target starts
-        # behind it learn to back all the way (docs/semantics.md §4).
-        if learner is not None and goal.negated:
-            # a danger to keep away from learns the other sign first, as before: taking a
-            # waiting skill's conditions there left the margin's move pulling against the
-            # approach (obstacles seeds 409, 490, 772, 934; docs/semantics.md §4)
-            self._fail(node, goal, where)
-            if learner(goal, state, used, where):
-                self.learned = True
-                return node
+        # behind it learn to back all the way (docs/semantics.md §4). But a danger to
+        # keep away from learns the other sign first: taking a waiting
+        # skill's conditions there left the margin's move pulling against the approach
+        # (obstacles seeds 409, 490, 772, 934; docs/semantics.md §4)
+        if goal.negated and self._learn_other_sign(learner, node, goal, state, used, where):
+            return node
         fallback = None
         for a, i in scored:
             opt = IntentionNode(i, a, False, self.subgoals(i, state, depth, used, path, where))
@@ -281,16 +278,24 @@ class TaskPlanner:
             fallback = fallback or opt
         if self.learned:
             return node  # a subgoal just learned something: plan again before judging
-        if learner is not None and not goal.negated:
-            self._fail(node, goal, where)
-            if learner(goal, state, used, where):
-                self.learned = True
-                return node
+        if not goal.negated and self._learn_other_sign(learner, node, goal, state, used, where):
+            return node
         if learner is None:
             self._fail(node, goal, where)
         if fallback is not None:
             node.options.append(fallback)
         return node
+
+    def _learn_other_sign(self, learner, node: GoalNode, goal: Goal, state: BeliefState, used, where) -> bool:
+        """A retrieval failure for goal: whether the learner added a skill (§4.4's
+        "analogous skill with -"); plan again then."""
+        if learner is None:
+            return False
+        self._fail(node, goal, where)
+        if not learner(goal, state, used, where):
+            return False
+        self.learned = True
+        return True
 
     def parts(self, goal: Goal, state: BeliefState) -> tuple[float | None, list[Goal]] | None:
         """For a goal on a concept with :conditions: its own :veracity's value (None when
