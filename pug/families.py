@@ -4,7 +4,9 @@ An instance is a function of the family and one integer seed only, so any instan
 can be drawn again (and every sweep repeated) exactly. Draws are made in order with
 (uniform lo hi), (integer lo hi) and (choice a b ...); any other expression is
 evaluated with the language's own primitives. An instance that fails a :require test,
-or whose entities cannot be kept :clearance apart, is drawn again.
+or whose entities cannot be kept :clearance apart, is drawn again. A goal may name a
+draw (``(robot-at ^id (R1 ?t))`` with ``(?t (choice A B))``): the instance's goal holds
+its drawn value, a constant as a scenario's goal must be.
 """
 
 from __future__ import annotations
@@ -33,8 +35,9 @@ class Sampler:
     def instance(self, seed: int) -> ast.Scenario:
         rng = random.Random(seed)
         for _ in range(MAX_ATTEMPTS):
+            env: dict = {}
             try:
-                entities = self._draw(rng)
+                entities = self._draw(rng, env)
             except _Redraw:
                 continue
             f = self.family
@@ -42,7 +45,7 @@ class Sampler:
                 name=f"{f.name}-{seed}",
                 world=f.world,
                 entities=tuple(entities),
-                goals=f.goals,
+                goals=tuple(_drawn_goal(g, env) for g in f.goals),
                 max_cycles=f.max_cycles,
                 threshold=f.threshold,
             )
@@ -52,8 +55,7 @@ class Sampler:
             f":clearance after {MAX_ATTEMPTS} draws (seed {seed})",
         )
 
-    def _draw(self, rng: random.Random) -> list[ast.Pattern]:
-        env: dict = {}
+    def _draw(self, rng: random.Random, env: dict) -> list[ast.Pattern]:
         for b in self.family.draws:
             env[b.var] = self._eval(b.expr, env, rng)
         for test in self.family.require:
@@ -119,6 +121,19 @@ class Sampler:
                         return self._eval(c.value, env, rng)
                 raise PugError(e.span, "no cond clause applies")
         return evaluate(e, env, self.library)
+
+
+def _drawn_goal(goal: ast.Condition, env: Mapping) -> ast.Condition:
+    """A family goal with every draw it names replaced by the drawn value."""
+    if isinstance(goal, ast.Not):
+        return ast.Not(_drawn_goal(goal.pattern, env), goal.span)
+
+    def value(v: ast.Value) -> ast.Value:
+        if isinstance(v, ast.Tuple):
+            return ast.Tuple(tuple(value(i) for i in v.items), v.span)
+        return _constant(env[v.name]) if isinstance(v, ast.Var) else v
+
+    return ast.Pattern(goal.type, tuple(ast.Slot(s.attr, value(s.value), s.span) for s in goal.slots), goal.span)
 
 
 def _random_inside(e: ast.Expr) -> bool:

@@ -248,3 +248,54 @@ def test_the_python_api_raises_the_same_readable_fault(tmp_path):
     shown = info.value.render().splitlines()
     assert shown[0].startswith("learned function *low:2:3: error: division by zero")
     assert shown[1] == "    (/ 0.5 ?l))" and "  the learned function *low, learned in this run:" in shown
+
+
+DOMAINS = SCENARIOS.parent / "tests" / "domains"
+
+
+def _commented(text: str) -> str:
+    """A user's copy of a domain: a comment above every form and at the end of a line."""
+    lines = [";;; my heat pump, my notes", ""]
+    for line in text.splitlines():
+        if line.startswith("("):
+            lines.append(f";; before {line.split()[0]} {line.split()[1]}")
+        lines.append(line + ("  ; mine" if line.startswith("(control") else ""))
+    return "\n".join([*lines, "; the end"]) + "\n"
+
+
+def test_a_domain_learned_onto_itself_keeps_every_comment_where_it_was(pug_cli, tmp_path):
+    """`pug learn D.pug -o D.pug --force` keeps the user's text whole (comments, layout)
+    ahead of what was learned; the file checks, reruns without learning, and learning
+    onto it again (nothing new to learn) leaves it byte-identical."""
+    mine = tmp_path / "heat.pug"
+    mine.write_text(_commented((DOMAINS / "thermostat-heat.pug").read_text(encoding="utf-8")), encoding="utf-8")
+    before = mine.read_text(encoding="utf-8")
+    ran = pug_cli("learn", mine, "-o", mine, "--force", "-q")
+    assert ran.code == 0, ran.stderr
+    after = mine.read_text(encoding="utf-8")
+    assert after.startswith(before), "the user's text did not survive as it was"
+    assert "(skill (power-plus-to-comfortable" in after[len(before) :]
+    assert "(include " not in after, "a file learned onto itself must not include itself"
+    assert pug_cli("check", mine).code == 0
+    assert pug_cli("run", mine, "--no-learn", "-q").code == 0
+    again = pug_cli("learn", mine, "-o", mine, "--force", "-q")
+    assert again.code == 0, again.stderr
+    assert mine.read_text(encoding="utf-8") == after
+
+
+def test_a_scenario_file_learned_onto_itself_keeps_its_scenario(pug_cli, tmp_path):
+    """A scenario file that includes its domain, learned onto itself: the scenario and
+    the include stay, learned forms follow, and no include is written twice."""
+    mine = tmp_path / "cold.pug"
+    text = (
+        f'; my own start\n(include "{DOMAINS / "thermostat-heat.pug"}")\n'
+        "(scenario cold :world process\n"
+        "  :entities ((room ^id K1 ^temperature 12.0 ^outside 8.0) (heat-pump ^id H1 ^room K1))\n"
+        "  :goals ((comfortable ^id K1)) :threshold 0.9 :max-cycles 200)\n"
+    )
+    mine.write_text(text, encoding="utf-8")
+    ran = pug_cli("learn", mine, "--scenario", "cold", "-o", mine, "--force", "-q")
+    assert ran.code == 0, ran.stderr
+    after = mine.read_text(encoding="utf-8")
+    assert after.startswith(text) and after.count("(include ") == 1 and "(skill " in after
+    assert pug_cli("run", mine, "--scenario", "cold", "--no-learn", "-q").code == 0

@@ -14,6 +14,7 @@ from pug.families import Sampler
 from pug.session import bundled, make_session
 from pug.sweep import Spec, chunks, sweep
 from pug.syntax.loader import load
+from pug.syntax.printer import print_form
 
 FAMILIES = bundled("scenarios/families")
 
@@ -146,6 +147,36 @@ def test_a_family_that_cannot_be_drawn_is_a_user_error(tmp_path):
     assert r.exit_code == 2
     assert "bad.pug:2:1: error: family never: no instance satisfies :require" in r.output
     assert "Traceback" not in r.output
+
+
+PICK = """\
+(include "pug:kb/rover.pug")
+(family pick
+  :draw ((?t (choice A B)))
+  :entities ((robot ^id R1 ^x 2.0 ^y 5.0 ^heading 0.0 ^radius 0.15 ^fuel 50.0)
+             (object ^id A ^type target ^x 5.0 ^y 5.0 ^radius 0.4)
+             (object ^id B ^type target ^x 5.0 ^y 8.0 ^radius 0.4))
+  :goals ((robot-at ^id (R1 ?t)))
+  :max-cycles 1000)
+"""
+
+
+def test_a_family_goal_may_name_a_draw(tmp_path):
+    """A draw named in :goals stands for its value: each instance's goal names the
+    target drawn for it (both are drawn over a few seeds), and every instance reaches it;
+    a goal variable that no :draw binds is an error at its position."""
+    f = tmp_path / "pick.pug"
+    f.write_text(PICK, encoding="utf-8")
+    kb = load([f])
+    sampler = Sampler(kb.families["pick"], FunctionLibrary(kb.functions))
+    drawn = {print_form(sampler.instance(seed)).split(":goals ")[1].split(")")[0] for seed in range(8)}
+    assert drawn == {"((robot-at ^id (R1 A", "((robot-at ^id (R1 B"}
+    r = CliRunner().invoke(main, ["sweep", str(f), "--n", "4", "--seed", "0", "--workers", "1", "-q"])
+    assert r.exit_code == 0, r.output
+    f.write_text(PICK.replace("(R1 ?t)", "(R1 ?u)"), encoding="utf-8")
+    r = CliRunner().invoke(main, ["check", str(f)])
+    assert r.exit_code == 2
+    assert "pick.pug:7:29: error: unbound variable ?u in a family goal" in r.output
 
 
 def test_sweep_of_a_file_without_a_family(tmp_path):

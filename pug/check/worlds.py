@@ -253,7 +253,14 @@ class WorldRules(Rules):
         finally:
             self._random_ok = False
         for goal in f.goals:
-            self.predicate(scope.condition_pattern(goal), "a family goal", allow_entities=False)
+            p = scope.condition_pattern(goal)
+            self.predicate(p, "a family goal", allow_entities=False)
+            for slot in p.slots:  # a draw stands for its value, a constant in each instance
+                for e in scope.value_exprs(slot.value):
+                    if isinstance(e, ast.Var) and e.name not in bound:
+                        self.unbound(e, bound, "a family goal (it may name only :draw variables)")
+                    elif isinstance(e, (ast.Call, ast.Cond)):
+                        self.error(e.span, "a family goal holds constants and :draw variables, not expressions")
 
 
 def _constant(value: ast.Value) -> object:

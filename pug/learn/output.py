@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from pug.errors import PugError, PugErrors, Span
-from pug.resources import include_path, stable_name
+from pug.resources import include_path, locate, stable_name
 from pug.syntax import ast
 from pug.syntax.loader import parse_file
 from pug.syntax.printer import print_form
@@ -28,9 +28,10 @@ def learned_text(session, out_path: Path | None) -> tuple[str, dict[str, int]]:
     reads each file once (the loader follows a resolved path only once) and takes its
     scenario only from the scenario file. A bundled file is included by its stable name
     (``pug:kb/rover.pug``), any other relative to the output file's folder (the current
-    directory for stdout). When the output file is itself one of
-    the loaded knowledge files (``--kb L.pug -o L.pug``), its forms are kept ahead of
-    the new ones instead of being included, so nothing it held is lost.
+    directory for stdout). When the output file is itself one of the loaded files
+    (``--kb L.pug -o L.pug``, or a one-file domain learned onto itself), its text is kept
+    whole, comments and layout as they were, ahead of the new forms, with only the
+    includes it does not already reach added: nothing it held is lost.
 
     Also returns where each learned form starts in the text: its own printed text's
     name (the "file" of its spans, ``learned function *T``) -> line."""
@@ -38,25 +39,49 @@ def learned_text(session, out_path: Path | None) -> tuple[str, dict[str, int]]:
     base = Path(out_path).resolve().parent if out_path is not None else Path.cwd()
     me = Path(out_path).resolve() if out_path is not None else None
     where = stable_name(session.scenario_file) or session.scenario_file
-    lines = [HEADER, f";;; scenario {session.scenario.name} ({where})", ""]
-    files = kb.knowledge_files
-    kept: list[ast.Form] = []
-    for file in files:
-        real = Path(file).resolve()
-        if real == me:
-            kept = [f for f in parse_file(real)[0].forms if not isinstance(f, ast.Include)]
-            continue
-        lines.append(print_form(ast.Include(include_path(real, base))))
-    parts = ["\n".join(lines) + "\n"]
+    kept = next((kb.sources[f] for f in kb.files if Path(f).resolve() == me), None)
+    reached = _reached(me) if kept is not None else set()
+    includes = [
+        print_form(ast.Include(include_path(real, base)))
+        for real in (Path(f).resolve() for f in kb.knowledge_files)
+        if real != me and real not in reached
+    ]
+    if kept is None:
+        head = [HEADER, f";;; scenario {session.scenario.name} ({where})", "", *includes]
+    elif not kb.learned:  # nothing new: the file stays as it was
+        return kept, {}
+    else:  # the file's own text first, then what this run learned
+        head = [kept.rstrip("\n"), "", f";;; Learned by pug learn in scenario {session.scenario.name} ({where})"]
+        head += includes
+    parts = ["\n".join(head) + "\n"]
     starts: dict[str, int] = {}
-    line = parts[0].count("\n") + 2  # after the includes and one blank line
-    for form in [*kept, *kb.learned]:
+    line = parts[0].count("\n") + 2  # after the head and one blank line
+    for form in kb.learned:
         printed = print_form(form)
         if form.span is not None and form.span.file not in kb.files:  # a learned form's own text
             starts[form.span.file] = line
         parts.append(printed + "\n")
         line += printed.count("\n") + 2
     return "\n".join(parts), starts
+
+
+def _reached(path: Path, seen: set[Path] | None = None) -> set[Path]:
+    """Every file that `path`'s includes reach, directly or through others (resolved)."""
+    seen = set() if seen is None else seen
+    try:
+        forms = parse_file(path)[0].forms
+    except (PugError, OSError):  # it loaded once; a file that cannot be read adds nothing
+        return seen
+    for form in forms:
+        if isinstance(form, ast.Include):
+            try:
+                target = locate(form.path, path.parent).resolve()
+            except ValueError:
+                continue
+            if target not in seen:
+                seen.add(target)
+                _reached(target, seen)
+    return seen
 
 
 def write_learned(session, path: Path, *, force: bool = False) -> tuple[str, dict[str, int]]:
