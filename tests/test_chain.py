@@ -116,6 +116,35 @@ def test_a_chain_three_deep_brings_both_rates_to_rest():
     assert rest(a=0.0, h=3.0, v=0.5, y=1.0) < rest(a=0.0, h=3.0, v=0.05, y=1.0)
 
 
+@settings(max_examples=100, deadline=None, derandomize=True, database=None)
+@given(v=st.floats(-0.1, -0.002), y=st.floats(2.0, 4.0), a=st.floats(0.0, 0.004))
+def test_braking_a_fall_harder_raises_the_rest_point(v, y, a):
+    """hover.pug, the cage falling toward the floor with its acceleration already up:
+    more upward acceleration brakes the fall sooner, so the rest point is higher (the
+    phase that brings the acceleration to rest is read as part of the speed's swing,
+    chain._signed). Run forward it counted the time at the falling speed against the
+    braking, and the cage drifted down past the floor, stuck."""
+    kb, _target, chain = chain_of("hover", Goal("level-with", ("C1", "F1")))
+    _fn, rest = rest_function(kb, chain)
+    far = 50.0  # the floor far above: the core at rest reads the rest height linearly
+    assert rest(a=a + 0.0005, h=far, v=v, y=y) > rest(a=a, h=far, v=v, y=y)
+
+
+def test_the_signed_phase_is_continuous_where_the_rate_is_at_rest():
+    kb, _target, chain = chain_of("hover", Goal("level-with", ("C1", "F1")))
+    _fn, rest = rest_function(kb, chain)
+    at = rest(a=0.0, h=50.0, v=-0.05, y=3.0)
+    for da in (1e-7, -1e-7):
+        assert rest(a=da, h=50.0, v=-0.05, y=3.0) == pytest.approx(at, abs=1e-3)
+
+
+def test_a_rate_rests_at_the_root_common_to_what_else_its_increment_reads():
+    """dryer.pug: drying, (* -0.02 ?m (max 0 (/ (- ?c 20) 10))), stops at 20 degrees
+    whatever the damp, so the drum's temperature rests at 20, not at 0."""
+    _kb, _target, chain = chain_of("dryer", Goal("laundry-done", "D1"))
+    assert chain is not None and dict(chain.rates) == {"c": pytest.approx(20.0)}
+
+
 def test_a_one_sided_goal_three_deep_is_judged_at_rest():
     """jerk.pug: thrust moves only the acceleration, yet the position's rest point
     moves with it, so the skill's promise is read at that horizon."""

@@ -31,9 +31,10 @@ NAMES = [p.stem for p in DOMAINS]
 
 # domain -> what the learner on main lacks for it (the case of issue 9)
 LEARNER_GAPS: dict[str, str] = {
-    "hover": "case 7, a chain three deep to a set-point (control -> acceleration -> speed -> height): the "
-    "projection reaches through both rates, but near the mark section 3.1's step (1 - V) is too weak to brake "
-    "the speed within the goal's region, so it passes the floor and then drifts (docs/learning.md section 7)",
+    "drone": "case 7, two chains in one target (a drone's two axes, each control -> speed -> coordinate): "
+    "each axis's rest point brakes with the one error signal (1 - V) that both axes share, so each chain "
+    "skill's affordance reads the other axis and the learner adds cross supports (north for east ...) "
+    "(11 skills in all), and the run ends at its cycle limit at 0.23 (docs/learning.md section 7)",
     "primer": "case 7, a control that opens its own gate (a pump primed by its own strokes): one step "
     "gains nothing at prime 0, and the prime, which its affordance reads, is changed only by the control "
     "the task planner has taken higher in the branch (docs/learning.md section 7)",
@@ -77,10 +78,19 @@ STOPS: dict[str, tuple[str, str, str, str, float]] = {
     "gearbox": ("T1", "x", "K1", "x", 0.04),
     "coast": ("C1", "position", "M1", "position", 0.04),
     "flywheel": ("W1", "angle", "S1", "angle", 0.9),
+    "hover": ("C1", "y", "F1", "y", 0.04),
+    "barrow": ("B1", "x", "T1", "x", 0.03),
+    "ladle": ("L1", "depth", "M1", "depth", 0.03),
+    "boom": ("K1", "heading", "Z1", "heading", 0.6),
 }
 
 # chains that reach the goal but not without passing the mark (docs/learning.md §7)
-OVERSHOOT_GAPS: dict[str, str] = {}
+OVERSHOOT_GAPS: dict[str, str] = {
+    "hover": "case 7 three deep to a set-point: the projection brakes the acceleration at a quarter of the "
+    "winch's step with the rates at rest, (1 - V) of a cage already near the floor, far weaker than the "
+    "executed step, so it eases off the braking too early and the cage passes the floor by 0.4 before it "
+    "comes back (docs/learning.md section 7)",
+}
 
 
 def _case_marks(name: str, *extra: str) -> list:

@@ -127,7 +127,8 @@ def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: s
             rate = candidates[0]
             path.append(rate)
             if _gains(deeper, rate):
-                friction[rate] = _friction(deeper, rate, library)
+                rest = _root(algebra.unclipped(increments[path[-2]]), rate, library)
+                friction[rate] = _friction(deeper, rate, rest, library)
                 for step in _gains(deeper, rate):
                     opened = _opened(step, deeper, gates, library)
                     if opened not in strength:
@@ -226,6 +227,8 @@ def _braked(target, chains, increments, at_rest, strength, friction, library) ->
                 time = ast.Call("*", (a, ast.Call("expt", (left, ast.Num(b)))))
             # every variable below moves at its increment, read at the mean of the one
             # above over this phase (exact for a linear increment and a symmetric swing)
+            if j >= 2:
+                time = _signed(time, state[path[j - 1]], at_rest[path[j - 1]], increments[path[j - 1]], rate, start, r0)
             old, new = start, r0
             moved: dict[str, ast.Expr] = {rate: r0}
             for i in range(j - 1, -1, -1):
@@ -239,18 +242,41 @@ def _braked(target, chains, increments, at_rest, strength, friction, library) ->
     return mapping
 
 
+def _signed(time, upper, u0, increment, rate, start, r0) -> ast.Expr:
+    """The phase's time, negative when the rate already moves the one above toward its
+    rest and bringing the rate to rest would not carry that one past it (a cage braking
+    its fall with the acceleration up): the rate is then part of the swing that stops
+    the one above, and the phase is run backward to where that swing began, so that
+    more of the braking rate moves the rest point the braking way. Run forward, the time
+    spent bringing the rate to 0 at the speed as it is counted against it, and the rest
+    point moved away (hover's cage drifted past its floor). At the rate's rest and where
+    bringing it to rest lands the rate above exactly at its own, both ways agree, so
+    the projection stays continuous."""
+    mean = ast.Call("*", (ast.Num(0.5), ast.Call("+", (start, r0)) if r0 != ast.Num(0.0) else start))
+    delta = ast.Call("*", (time, algebra.substitute(algebra.unclipped(increment), {rate: mean})))
+    error = ast.Call("-", (u0, upper)) if u0 != ast.Num(0.0) else ast.Call("-", (upper,))
+    toward = ast.Call("*", (error, delta))
+    back = ast.Call(
+        "and", (ast.Call(">", (toward, ast.Num(0.0))), ast.Call("<=", (toward, ast.Call("*", (error, error)))))
+    )
+    sign = ast.Cond((ast.CondClause(back, ast.Num(-1.0)), ast.CondClause(ast.Sym("t"), ast.Num(1.0))))
+    return ast.Call("*", (sign, time))
+
+
 def _changed(retrieval: Retrieval, var: str) -> bool:
     return any(v == var for inst in retrieval.instances for v, _d in inst.increments)
 
 
-def _friction(retrieval: Retrieval, rate: str, library: FunctionLibrary) -> float:
-    """k when the rate's own drift takes k x its value off each step, 0 < k <= 1 (a
-    drum's drag, ``(* -0.1 ?s)``); else 0 (no drift, or one that pushes it)."""
+def _friction(retrieval: Retrieval, rate: str, rest: float, library: FunctionLibrary) -> float:
+    """k when the rate's own drift takes k x its distance from its rest value off each
+    step, 0 < k <= 1 (a drum's drag, ``(* -0.1 ?s)``; a drum cooling toward the room,
+    ``(* -0.02 (- ?c 20))``, that dries nothing at 20); else 0 (no drift, one that
+    pushes it, or one that settles it elsewhere)."""
     drift = [d for inst in retrieval.instances if not inst.controls for v, d in inst.increments if v == rate]
     if not drift:
         return 0.0
     found = analyse.linear_in(algebra.unclipped(ast.Call("+", tuple(drift))), rate, library)
-    if found is None or found.slope is None or found.root != 0.0 or not -1.0 <= found.slope < 0.0:
+    if found is None or found.slope is None or found.root != rest or not -1.0 <= found.slope < 0.0:
         return 0.0
     return -found.slope
 
@@ -321,9 +347,9 @@ def _opened(step: ast.Expr, retrieval: Retrieval, gates, library: FunctionLibrar
 
 def _root(g: ast.Expr, rate: str, library: FunctionLibrary) -> float:
     """The rate at which the level's unclipped increment vanishes, when it is linear in
-    the rate alone (the cart stops at velocity 0, the clay at 500 degrees); else 0."""
-    if free_vars(g) != {rate}:
-        return 0.0
+    the rate with a root common to every value of what else it reads (the cart stops at
+    velocity 0, the clay at 500 degrees, laundry drying by (* -0.02 ?m (- ?c 20)) at 20
+    whatever its damp); else 0."""
     found = analyse.linear_in(g, rate, library)
     return found.root if found is not None and found.root is not None else 0.0
 
