@@ -218,7 +218,13 @@ class Agent:
         if traced:
             self._emit_plan(state, trees, planned, intentions, contributions)
         stop, notices = r.stops.observe(
-            cycle, intentions, controls, contributions, lambda: self._progress(intentions, state), self.world.truth()
+            cycle,
+            intentions,
+            controls,
+            contributions,
+            lambda: self._progress(intentions, state),
+            self.world.truth(),
+            lambda: self._coasting(intentions, state),
         )
         for cancel in notices:
             self.bus.emit("cancel", cycle=cycle, **cancel.record(), text=cancel.text())
@@ -236,6 +242,13 @@ class Agent:
         rule's measure of progress; asked for only while controls cancel)."""
         targets = dict.fromkeys(self.goals) | dict.fromkeys(i.target for i in intentions)
         return sum(g.veracity(state) for g in targets)
+
+    def _coasting(self, intentions: list[Intention], state: BeliefState) -> bool:
+        """Whether the agent's own processes, under these intentions, carry the world to
+        the goals before the cycle limit (the stop rule asks before an idle stop)."""
+        left = self.max_cycles - self.cycle
+        rollout = self.motion.simulator.rollout(state, intentions, self.goals, self.threshold, horizon=left)
+        return bool(rollout.states) and self._achieved(rollout.states[-1])
 
     def _contributions(self, intentions: list[Intention], state: BeliefState, *, everything: bool) -> dict:
         """(entity, attribute) -> [(intention text, its value)]: only where two running

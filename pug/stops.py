@@ -16,7 +16,11 @@ Two rules, checked once a cycle after the controls are computed:
   the cancelling began. A cancellation that lasts NOTICE_CYCLES is told in the story
   even when the goals still progress (e.g. two turns cancel while the robot moves on).
 * **Stuck.** For STUCK_CYCLES cycles in a row no intention runs, or every control is
-  zero, or the world's state does not change at all.
+  zero, or the world's state does not change at all. Idle is not stuck while the world
+  still moves and the agent's own model (`coasting`: its processes rolled forward under
+  the running intentions, to the cycle limit) predicts that this carries the goals to
+  achievement: a tank the rain fills, a level that drifts to its mark. Then the count
+  starts again, so the prediction is asked once every STUCK_CYCLES cycles at most.
 
 The cycle limit and fuel are checked by the agent itself.
 """
@@ -24,6 +28,7 @@ The cycle limit and fuel are checked by the agent itself.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 CANCEL_CYCLES = 8
@@ -91,13 +96,22 @@ class StopWatch:
     running: frozenset = frozenset()  # the intentions the progress window was measured under
 
     def observe(
-        self, cycle: int, intentions: list, controls: dict, contributions: Contributions, progress, truth
+        self,
+        cycle: int,
+        intentions: list,
+        controls: dict,
+        contributions: Contributions,
+        progress,
+        truth,
+        coasting: Callable[[], bool] | None = None,
     ) -> tuple[Stop | None, list[Cancel]]:
         """Returns the stop (if the run must end) and cancellations to tell now.
         `progress()`: the goals' and the running intentions' targets' veracities,
         summed; asked for only while some controls cancel. The cancel stop needs
         CANCEL_CYCLES cycles of cancelling in a row, so a window kept only over such
-        cycles holds exactly the sums the rule reads."""
+        cycles holds exactly the sums the rule reads. `coasting()`: whether the world,
+        left as the agent now acts on it, reaches the goals (asked only before an idle
+        stop while the world still moves)."""
         now = cancelling(contributions) if contributions else {}
         for key in list(self.since):
             if key not in now:
@@ -135,8 +149,12 @@ class StopWatch:
             why = "the world does not change"
         else:
             why = None
+        moving = truth != self.last_truth
         self.last_truth = truth
         self.idle = self.idle + 1 if why else 0
         if why and self.idle >= STUCK_CYCLES:
+            if moving and coasting is not None and coasting():  # the world does the work
+                self.idle = 0
+                return None, notices
             stop = Stop(f"stuck: {why}", {"kind": "idle", "why": why, "since": cycle - self.idle + 1})
         return stop, notices
