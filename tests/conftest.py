@@ -4,9 +4,7 @@ and the `pug` command run in-process; the suite's Hypothesis profiles, its
 
 from __future__ import annotations
 
-import importlib
 import os
-import pkgutil
 import textwrap
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,7 +13,6 @@ import pytest
 from click.testing import CliRunner
 from hypothesis import settings
 
-import pug
 from pug.cli import main
 from pug.session import bundled
 from pug.syntax import ast
@@ -23,16 +20,20 @@ from pug.syntax.builder import Builder
 from pug.syntax.loader import load
 from pug.syntax.reader import read
 
-# Hypothesis draws some values from the constants in the source of "local" modules that
-# are loaded when a test runs, so with pug installed editable the examples would change
-# with which pug modules earlier tests happened to import (test order, -k, xdist).
-# Loading all of pug first makes that pool the same for every test in any order.
-for _module in pkgutil.walk_packages(pug.__path__, "pug."):
-    try:
-        importlib.import_module(_module.name)
-    except ModuleNotFoundError as missing:  # an optional extra not installed (pug[gym])
-        if missing.name == _module.name:
-            raise
+# Hypothesis draws some values from the constants in the source of "local" modules, those
+# outside site-packages: with pug installed editable that is all of pug (and which of its
+# modules earlier tests happened to import), with a plain install (CI's, .ci/run) none of
+# it. The same seed then gave different examples in the two, and a property could fail in
+# one and pass in the other on identical code. The pool is emptied, as a plain install
+# has it, so an example depends on the seed alone (Hypothesis offers no setting for it).
+try:
+    from hypothesis.internal.conjecture import providers as _providers
+    from hypothesis.internal.constants_ast import Constants as _Constants
+except ImportError:  # a Hypothesis older than its local constants: nothing to empty
+    pass
+else:
+    _NO_CONSTANTS = _Constants()
+    _providers._get_local_constants = lambda: _NO_CONSTANTS
 
 # "stable" (the default): the same examples on every run, in CI and at a desk alike, so
 # a failure is one anyone can reproduce. "explore" (HYPOTHESIS_PROFILE=explore): fresh

@@ -58,25 +58,9 @@ HOLD = 10  # ... each for 1 to this many steps
 GAINED = 1e-12  # a rise smaller than this is rounding, not progress
 TINY = 1e-6  # an affordance this small cannot promise a rise that rounding would show
 
-# domains the learner solves whose learned skills break the promise
-PROPERTY_GAPS: dict[str, str] = {
-    "gearbox": "a supporting skill for a chain skill's affordance (the gear that gates the motor), judged one "
-    "step on: its step can raise the motor's graded affordance by a hair while the motor's own gain crosses 0, "
-    "which clips the affordance's veracity to 0 (docs/learning.md section 7)",
-}
-
-
-# Gaps whose counterexamples only some example sets reach: the pinned examples of a
-# non-editable install (as .ci/run makes) find them and an editable checkout's do not,
-# so these are xfail without strict (a pass is no news); both since 4e214db (chains of
-# any depth), and centrifuge kept the promise before it.
-PROPERTY_GAPS_SOMETIMES: dict[str, str] = {
-    "centrifuge": "a support that opens a chain's gate (the lever for the rotor's torque): its affordance is "
-    "0.59 where, one step on, the served chain affordance read at its rest point falls to 0 (docs/learning.md "
-    "section 7)",
-    "rocket": "a support for a chain skill three deep (the turn for the throttle): an affordance of 2e-6 where "
-    "the served chain affordance, read at its rest point, falls to 0 one step on (docs/learning.md section 7)",
-}
+# domains the learner solves whose learned skills break the promise (none now; the
+# examples are the same in an editable checkout and a plain install, tests/conftest.py)
+PROPERTY_GAPS: dict[str, str] = {}
 
 
 @dataclass
@@ -263,15 +247,13 @@ def _one_entity_in_two_roles(skill: ast.Skill, env: dict) -> bool:
 
 def _marks(name: str) -> list:
     reason = LEARNER_GAPS.get(name) or PROPERTY_GAPS.get(name)
-    if reason is None and name in PROPERTY_GAPS_SOMETIMES:
-        return [pytest.mark.xfail(reason=f"learner: {PROPERTY_GAPS_SOMETIMES[name]}", strict=False)]
     return [pytest.mark.xfail(reason=f"learner: {reason}", strict=True)] if reason else []
 
 
 def _property(d: Learned, examples: int = 100, judged: list | None = None):
     """The hypothesis test over d; `judged` collects how many checks each example made."""
 
-    @settings(  # examples pinned by the suite's profile (tests/conftest.py)
+    @settings(  # examples pinned by the suite's profile and constant pool (tests/conftest.py)
         max_examples=examples,
         deadline=None,
         suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],

@@ -700,3 +700,41 @@ def test_a_one_file_domain_learned_onto_itself_keeps_every_form(tmp_path, monkey
     assert runner.invoke(main, ["check", "lights.pug"]).exit_code == 0
     r = runner.invoke(main, ["run", "lights.pug", "--no-learn", "-q"])
     assert r.exit_code == 0, r.output
+
+
+GATED_AFFORDANCE = """
+(control tap ^flow :max 1.0)
+(concept (full ^id ?b)
+  :elements ((basin ^id ?b ^level ?l))
+  :veracity (cond ((>= ?l 1.0) 1.0) ((<= ?l 0.0) 0.0) (t ?l)))
+(concept (affords-flow-plus-to-full ^id ?b)
+  :elements ((basin ^id ?b ^level ?l) (tap ^id ?t ^basin ?b ^open ?o))
+  :binds ((?now ?l) (?next (+ ?l (* 0.1 ?o) -0.05)) (?full (+ ?l (* 0.2 ?o) -0.05))
+          (?gain (- ?next ?now)) (?best (max ?gain (- ?full ?now))))
+  :veracity (cond ((<= ?gain {floor}) 0.0) ((>= ?best 0.2) 1.0) (t (/ ?best 0.2))))
+(skill (flow-plus-to-full ?b)
+  :elements ((basin ^id ?b) (tap ^id ?t ^basin ?b))
+  :conditions ((affords-flow-plus-to-full ^id ?b))
+  :control ((tap ^id ?t ^flow +))
+  :target (full ^id ?b))
+"""
+
+
+@pytest.mark.parametrize("floor", ["5e-07", "0.0"])
+def test_an_affordance_target_whose_gain_can_sink_to_its_floor_keeps_that_clause(kb_text, floor):
+    """A support's target is a learned affordance. Where drift can balance the served
+    step (a floor above 0) its core keeps the first clause, graded below the floor, so
+    a support never promises to raise an affordance whose executed gain sinks to 0
+    while its full step (?best) still helps; with a floor of 0 (no drift to balance)
+    the core is ?best / ?umax, as for the rover."""
+    kb = kb_text(GATED_AFFORDANCE.format(floor=floor))
+    target = analyse_target(kb, Goal("affords-flow-plus-to-full", "B1"))
+    core = compile_expr(target.core, FunctionLibrary({**kb.functions, **{f.name: f for f in target.functions}}))
+    # open 0.4: the executed step drains (gain -0.01), the full step fills (+0.03)
+    env = {"l": 0.5, "o": 0.4}
+    if floor == "0.0":
+        assert core(env) == pytest.approx(0.03 / 0.2)
+    else:
+        assert core(env) == pytest.approx((-0.01 - 5e-07) / 0.2)
+        assert core({"l": 0.5, "o": 0.6}) == pytest.approx(0.07 / 0.2)  # above the floor: ?best / S
+        assert core({"l": 0.5, "o": 0.45}) < core({"l": 0.5, "o": 0.49}) < 0.0  # graded toward the floor

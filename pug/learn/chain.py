@@ -50,7 +50,7 @@ from pug.expr import FunctionLibrary, compile_expr
 from pug.learn import analyse
 from pug.learn.analyse import Analysis, Choice, gains, maximise
 from pug.learn.retrieve import Retrieval, retrieve
-from pug.learn.target import Target, lookahead, reads_of
+from pug.learn.target import Target, lookahead, reads_of, reads_rest_point
 from pug.memory import KnowledgeBase
 from pug.scope import free_vars
 from pug.syntax import ast
@@ -168,9 +168,7 @@ def _at_horizon(kb: KnowledgeBase, target: Target) -> bool:
     """Whether the target already judges a chain at its rest point: a chain skill's
     affordance, which a supporting skill (a gear that gates the motor) serves one step
     on; projected again, coasting would look like it changes what the motor affords."""
-    concept = target.concept
-    exprs = [b.expr for b in concept.binds] + ([concept.veracity] if concept.veracity is not None else [])
-    return any(op.endswith("-rest") and op in kb.functions for e in exprs for op in algebra.calls(e))
+    return reads_rest_point(kb, target.concept)
 
 
 def _braked(target, chains, increments, at_rest, strength, friction, library) -> dict[str, ast.Expr] | None:

@@ -61,6 +61,9 @@ def analyse_target(kb: KnowledgeBase, goal: Goal) -> Target:
     full = algebra.inline_binds(concept.veracity, concept.binds)
     graded = algebra.graded_core(full, kb.functions)
     if is_affordance(kb, concept):
+        gated = _gain_gate(kb, concept)
+        if gated is not None:
+            graded = algebra.inline_binds(gated, concept.binds)
         graded = open_floors(graded, kb.functions)
     core, veracity, functions = _as_functions(kb, concept.name, graded, algebra.clip01(full))
     elements = concept.elements
@@ -126,6 +129,50 @@ def is_affordance(kb: KnowledgeBase, concept: ast.Concept) -> bool:
         and skill is not None
         and any(isinstance(c, ast.Pattern) and c.type == concept.name for c in skill.conditions)
     )
+
+
+def reads_rest_point(kb: KnowledgeBase, concept: ast.Concept) -> bool:
+    """Whether a concept judges a chain at its rest point: a chain skill's affordance,
+    whose binds or veracity call a learned ``*T-rest`` (pug/learn/chain.py)."""
+    exprs = [b.expr for b in concept.binds] + ([concept.veracity] if concept.veracity is not None else [])
+    return any(op.endswith("-rest") and op in kb.functions for e in exprs for op in algebra.calls(e))
+
+
+def _gain_gate(kb: KnowledgeBase, concept: ast.Concept) -> ast.Expr | None:
+    """The graded core of a learned affordance, ``(cond ((<= ?gain F) (/ (- ?gain F) S))
+    (t (/ ?best S)))``, where its ?gain and ?best can disagree: where drift can balance
+    the executed step (its zero clause ``((<= ?gain F) 0.0)`` has a floor F above 0,
+    pug/learn/build.py) or where it judges a chain at its rest point (braking makes the
+    rest point non-monotone in the rate). The plain core ?best / S reads the better of
+    the executed and the full step, so it stays above 0 where the executed step's gain
+    sinks to the floor and the affordance is 0 (a rotor coasting its sample into the
+    goal): a support raising it would promise a rise of an affordance that falls to 0.
+    Below the floor the core is the gain's distance from it, so a support still sees a
+    step toward the floor as progress. None elsewhere: for a one-step reading with no
+    drift, monotone or single-peaked in the control, the executed step (1 - V of the
+    full one) gains nothing only where the full step gains nothing either."""
+    veracity = concept.veracity
+    if not isinstance(veracity, ast.Cond):
+        return None
+    cs = veracity.clauses
+    last = cs[-1].value
+    if not (isinstance(last, ast.Call) and last.op == "/" and len(last.args) == 2):
+        return None
+    for c in cs[:-1]:
+        test = c.test
+        if not (
+            isinstance(test, ast.Call)
+            and test.op == "<="
+            and isinstance(test.args[0], ast.Var)
+            and isinstance(floor := test.args[1], ast.Num)
+            and c.value == ast.Num(0.0)
+        ):
+            continue
+        if floor.value > 0.0 or reads_rest_point(kb, concept):
+            below = ast.Call("/", (ast.Call("-", (test.args[0], floor)), last.args[1]))
+            return ast.Cond((ast.CondClause(test, below), ast.CondClause(ast.Sym("t"), last)))
+        return None
+    return None
 
 
 def open_floors(e: ast.Expr, functions: Mapping[str, ast.Function] | None = None) -> ast.Expr:
