@@ -145,6 +145,29 @@ def test_a_rate_rests_at_the_root_common_to_what_else_its_increment_reads():
     assert chain is not None and dict(chain.rates) == {"c": pytest.approx(20.0)}
 
 
+def test_a_conjunct_that_grades_the_rate_alone_reads_it_as_it_is():
+    """dryer.pug, done = min(dry, not scorched): the scorch band reads the temperature
+    and not the damp, so at the rest point it is read at the temperature as it is,
+    while the damp is judged where drying stops; heating past 60 then shows."""
+    kb, _target, chain = chain_of("dryer", Goal("laundry-done", "D1"))
+    _fn, rest = rest_function(kb, chain)
+    assert rest(c=50.0, m=5.0) > rest(c=30.0, m=5.0)  # warmer dries more before it cools
+    assert rest(c=68.0, m=0.0) < rest(c=60.0, m=0.0)  # scorching counts now
+    assert rest(c=68.0, m=0.0) == pytest.approx(0.2)
+
+
+@settings(max_examples=100, deadline=None, derandomize=True, database=None)
+@given(c=st.floats(20.0, 70.0), m=st.floats(0.5, 10.0))
+def test_a_level_that_decays_in_proportion_never_rests_past_zero(c, m):
+    """Drying takes 0.2 % of the damp per degree over 20 a step: over a long cooling
+    the damp decays by that factor each step, so at rest it is between 0 and now (read
+    linearly, the damp went below 0 and every heating looked like no gain)."""
+    kb, _target, chain = chain_of("dryer", Goal("laundry-done", "D1"))
+    _fn, rest = rest_function(kb, chain)
+    dry_at_rest = rest(c=min(c, 60.0), m=m)
+    assert 1.0 - m / 10.0 - 1e-9 <= dry_at_rest < 1.0  # some damp is left
+
+
 def test_a_one_sided_goal_three_deep_is_judged_at_rest():
     """jerk.pug: thrust moves only the acceleration, yet the position's rest point
     moves with it, so the skill's promise is read at that horizon."""

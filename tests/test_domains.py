@@ -38,9 +38,6 @@ LEARNER_GAPS: dict[str, str] = {
     "primer": "case 7, a control that opens its own gate (a pump primed by its own strokes): one step "
     "gains nothing at prime 0, and the prime, which its affordance reads, is changed only by the control "
     "the task planner has taken higher in the branch (docs/learning.md section 7)",
-    "dryer": "case 7 with case 4, a rate the target also reads as a set-point (a drum's temperature "
-    "dries the laundry and scorches it past 60): the rest point brakes the temperature to where drying "
-    "stops, where scorching never shows (docs/learning.md section 7)",
 }
 
 

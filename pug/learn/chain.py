@@ -33,6 +33,10 @@ deceleration is a + k |R - R0| / 2, exact for braking alone and for drag alone. 
 level whose increment reads the level itself linearly, with slope -1 <= s < 0 (a
 bulb's brightness following its dimmer), needs no braking: held at any rate it comes
 to rest where its increment vanishes, L_rest = L + g'/(-s), the rates as they are.
+A phase whose rate already moves the one above toward its rest (a falling cage's
+acceleration up) is run backward, as part of the swing that stops the one above. A
+conjunct of the target that reads a rate and no level reads it as it is, and a level
+that decays in proportion to itself decays by its factor to the power of the time.
 The core at the rest point becomes the function ``*T-rest``; the analysis then runs
 on it as on any core, so an affordance > 0 promises that one executed step raises the
 target at its rest point (docs/semantics.md, §4 "Chains"). A target that already
@@ -59,6 +63,7 @@ FLOOR = 0.01  # the least error signal 1 - V the projection brakes with (V = 1 w
 # the share of the control's strength the projection brakes with: below 1/2, so that
 # braking at full strength moves the rest point back (module docstring)
 SHARE = 0.25
+LEAST_FACTOR = 1e-9  # the least factor a step of a proportional level keeps (expt of 0 faults for a negative time)
 NO_BRAKE = 1e-12  # the deceleration of a control whose gate is shut: no braking, no fault
 
 
@@ -157,11 +162,37 @@ def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: s
         if projected is None:
             return None
         mapping.update(projected)
-    core = algebra.fold(algebra.substitute(target.core, mapping))
+    core = _judged(target, mapping, set(at_rest), set(chains) | set(lags), library)
     core, functions = _as_function(kb, target, core)
     rest = _with_core(target, core, deeper.elements, deeper.taken, functions)
     rest_rates = tuple(sorted((r, float(v.value)) for r, v in at_rest.items()))
     return Chain(rest, retrieve(kb, rest, goal_text), rest_rates)
+
+
+def _judged(target: Target, mapping: dict[str, ast.Expr], rates: set[str], levels: set[str], library) -> ast.Expr:
+    """The target's core at the rest point. A conjunct of it (an argument of its
+    minimum, an AND) that reads a rate and no level grades the rate for its own sake
+    (a dryer's drum not so hot that it scorches the laundry it dries): bringing the
+    rate to rest is how the level is judged, not what that conjunct asks, so there the
+    rate is read as it is. Judged at rest it would always hold (the drum at rest is
+    cold) and heating past the band would look harmless."""
+    body = _inlined(target.core, target, library)
+    if isinstance(body, ast.Call) and body.op == "min":
+        own = [free_vars(a) & rates and not free_vars(a) & levels for a in body.args]
+        if any(own):
+            held = {v: e for v, e in mapping.items() if v not in rates}
+            args = tuple(algebra.substitute(a, held if o else mapping) for a, o in zip(body.args, own, strict=True))
+            return algebra.fold(ast.Call("min", args))
+    return algebra.fold(algebra.substitute(target.core, mapping))
+
+
+def _inlined(core: ast.Expr, target: Target, library) -> ast.Expr:
+    """The core with a call of the target's own graded function replaced by its body."""
+    own = {f.name: f for f in target.functions}
+    if isinstance(core, ast.Call) and core.op in own:
+        fn = own[core.op]
+        return algebra.substitute(fn.body, dict(zip(fn.params, core.args, strict=True)))
+    return core
 
 
 def _at_horizon(kb: KnowledgeBase, target: Target) -> bool:
@@ -183,6 +214,7 @@ def _braked(target, chains, increments, at_rest, strength, friction, library) ->
         # a strength a shut gate with no known stop brings to 0 here: no braking, so
         # the rest point runs off as far as the floor lets it (at rest, nowhere)
         decel = ast.Call("max", (ast.Num(NO_BRAKE), decel))
+    proportional = {v for path in chains.values() for v in path[:-1] if _proportional(increments[v], v, library)}
     mapping: dict[str, ast.Expr] = {}
     for level, path in chains.items():
         state: dict[str, ast.Expr] = {v: ast.Var(v) for v in path}
@@ -232,8 +264,16 @@ def _braked(target, chains, increments, at_rest, strength, friction, library) ->
             for i in range(j - 1, -1, -1):
                 below = path[i]
                 mean = ast.Call("*", (ast.Num(0.5), ast.Call("+", (old, new)) if new != ast.Num(0.0) else old))
-                g = algebra.substitute(algebra.unclipped(increments[below]), {**state, path[i + 1]: mean})
-                old, new = state[below], ast.Call("+", (state[below], ast.Call("*", (time, g))))
+                at_mean = {**state, path[i + 1]: mean}
+                if below in proportional:
+                    # drying in proportion to the damp left: the level decays by a
+                    # factor a step, so over the phase by that factor to the time
+                    s = algebra.substitute(algebra.unclipped(increments[below]), {**at_mean, below: ast.Num(1.0)})
+                    factor = ast.Call("max", (ast.Num(LEAST_FACTOR), ast.Call("+", (ast.Num(1.0), s))))
+                    old, new = state[below], ast.Call("*", (state[below], ast.Call("expt", (factor, time))))
+                else:
+                    g = algebra.substitute(algebra.unclipped(increments[below]), at_mean)
+                    old, new = state[below], ast.Call("+", (state[below], ast.Call("*", (time, g))))
                 moved[below] = new
             state.update(moved)
         mapping[level] = state[level]
@@ -259,6 +299,15 @@ def _signed(time, upper, u0, increment, rate, start, r0) -> ast.Expr:
     )
     sign = ast.Cond((ast.CondClause(back, ast.Num(-1.0)), ast.CondClause(ast.Sym("t"), ast.Num(1.0))))
     return ast.Call("*", (sign, time))
+
+
+def _proportional(g: ast.Expr, var: str, library: FunctionLibrary) -> bool:
+    """Whether the increment is the variable times a factor that varies with the rest
+    (laundry drying by (* -0.02 ?m (/ (- ?c 20) 10))): linear in it with no intercept
+    and no constant slope. Moved by the time x its increment, such a level would fall
+    past 0 over a long phase (the damp below dry)."""
+    found = analyse.linear_in(algebra.unclipped(g), var, library)
+    return found is not None and found.slope is None and found.root == 0.0
 
 
 def _changed(retrieval: Retrieval, var: str) -> bool:
