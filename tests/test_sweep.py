@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import subprocess
+import sys
 
 import pytest
 from click.testing import CliRunner
@@ -323,3 +326,62 @@ def test_a_stopped_sweep_keeps_the_rows_finished_so_far_and_says_so_in_one_line(
     assert [r["instance"] for r in rows] == sorted(r["instance"] for r in rows) and len(rows) == kept
     with open(out / "results.csv") as fh:
         assert len(list(csv.DictReader(fh))) == kept
+
+
+def _rows_but_times(folder) -> list[dict]:
+    rows = [json.loads(line) for line in (folder / "results.jsonl").read_text(encoding="utf-8").splitlines()]
+    return [{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s")} for r in rows]
+
+
+@pytest.mark.parametrize(("family", "seed"), [("clutter", 1), ("obstacles", 0)])  # clutter 0 costs 12 CPU s
+def test_the_same_sweep_twice_gives_identical_rows(family, seed, tmp_path):
+    """Issue 13: the same command twice gives identical rows, all but the times. Each
+    run is a fresh process with its own hash seed (so any order taken from a set of
+    strings would differ) on two workers (so which worker runs which instance, after
+    which others, is up to timing: three instances, so one worker runs two)."""
+    runs = []
+    for hash_seed in ("1", "2"):
+        out = tmp_path / f"run-{hash_seed}"
+        cmd = [sys.executable, "-m", "pug.cli", "sweep", family, "--n", "3", "--seed", str(seed), "--workers", "2"]
+        env = {**os.environ, "PYTHONHASHSEED": hash_seed}
+        done = subprocess.run([*cmd, "-o", str(out)], env=env, capture_output=True, text=True, timeout=300)
+        assert done.returncode in (0, 1), done.stderr
+        runs.append(_rows_but_times(out))
+    assert [r["seed"] for r in runs[0]] == [seed, seed + 1, seed + 2]
+    assert runs[0] == runs[1]
+
+
+def test_the_outcome_plot_draws_every_family_it_is_given(tmp_path):
+    """scripts/plot_sweep.py (docs/sweeps.md's figures): one row per results folder,
+    a family without obstacles (no clearance) and one with a failure that touched."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("plot_sweep", Path(__file__).parents[1] / "scripts" / "plot_sweep.py")
+    plot = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(plot)
+    ok = {
+        "achieved": True,
+        "reason": "goals achieved",
+        "cycles": 300,
+        "collisions": 0,
+        "min_clearance": 0.1,
+        "cpu_s": 1.0,
+        "learned_skills": 2,
+    }
+    touched = {
+        **ok,
+        "achieved": False,
+        "reason": "stuck: the world does not change",
+        "collisions": 1,
+        "min_clearance": 0.0,
+    }
+    rows = {"clutter": [ok, {**ok, "min_clearance": 0.03}, touched], "approach": [{**ok, "min_clearance": None}]}
+    for name, family in rows.items():
+        (tmp_path / name).mkdir()
+        lines = [json.dumps({"instance": k, "seed": k, "wall_s": 1.0, **r}) for k, r in enumerate(family)]
+        (tmp_path / name / "results.jsonl").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    out = tmp_path / "out.png"
+    assert plot.main([str(out), str(tmp_path / "clutter"), str(tmp_path / "approach")]) == 0
+    assert out.read_bytes().startswith(b"\x89PNG")
+    assert plot.main([str(out), str(tmp_path / "nowhere")]) == 2
