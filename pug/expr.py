@@ -162,7 +162,23 @@ class FunctionLibrary:
                 self.compiled[name] = previous.compiled[name]
                 self.kept.add(name)
                 continue
-            self.compiled[name] = _compile_function(form, self)
+            self.compiled[name] = self._compiled(form)
+
+    def _compiled(self, form: ast.Function) -> Callable:
+        """form's code: the code compiled for the same form object before, in any
+        library, when each function it calls is that same code too (its generated code
+        holds its callees' functions and reads nothing else of the library). A sweep's
+        instances and the learner's own libraries share the loaded forms, and learned
+        forms are shared once printed (`KnowledgeBase.learn`), so each compiles once."""
+        callees = tuple(self.compiled.get(op) for op in sorted(calls(form.body)))
+        hit = _FUNCTIONS.get(id(form))
+        if hit is not None and hit[0] is form and hit[1] == callees:
+            return hit[2]
+        fn = _compile_function(form, self)
+        if len(_FUNCTIONS) >= FUNCTIONS_KEPT:
+            _FUNCTIONS.pop(next(iter(_FUNCTIONS)))
+        _FUNCTIONS[id(form)] = (form, callees, fn)  # holding form keeps its id unused
+        return fn
 
     def _order(self) -> list[str]:
         """User functions in dependency order (callees first); cycles are left to the checker."""
@@ -180,6 +196,10 @@ class FunctionLibrary:
         for name in self.forms:
             visit(name, ())
         return order
+
+
+_FUNCTIONS: dict[int, tuple] = {}  # id(form) -> (form, its callees' code, its code)
+FUNCTIONS_KEPT = 1024
 
 
 def calls(expr: ast.Expr) -> set[str]:

@@ -14,6 +14,9 @@ from pug.errors import PugError
 from pug.syntax import ast
 from pug.syntax.forms import TABLES, form_of
 
+_POSITIONED: dict[str, tuple] = {}  # repr of a learned form -> (file, text, positioned form)
+POSITIONED_KEPT = 256
+
 
 @dataclass
 class KnowledgeBase:
@@ -96,6 +99,23 @@ class KnowledgeBase:
         return form
 
     def _positioned(self, form: ast.Concept | ast.Skill) -> ast.Concept | ast.Skill:
+        # a sweep's instances learn equal forms again and again: print each once. Keyed
+        # by repr, not by the form: equal forms may differ in a 0.0 against a -0.0
+        key = repr(form)
+        hit = _POSITIONED.get(key)
+        if hit is None:
+            hit = self._print_positioned(form)
+            if len(_POSITIONED) >= POSITIONED_KEPT:
+                _POSITIONED.pop(next(iter(_POSITIONED)))
+            _POSITIONED[key] = hit
+        file, text, out = hit
+        if file is not None:
+            self.sources[file] = text
+        return out
+
+    @staticmethod
+    def _print_positioned(form: ast.Concept | ast.Skill) -> tuple[str | None, str | None, ast.Concept | ast.Skill]:
+        """(file, text, form as stored): `learn`'s printing, a pure function of form."""
         from pug.syntax.builder import build
         from pug.syntax.printer import positioned
 
@@ -107,9 +127,12 @@ class KnowledgeBase:
         text, sexpr = positioned(form, file)
         module, errors = build((sexpr,), file, text)
         if errors or len(module.forms) != 1:  # the printer and reader disagree: a bug, keep the form as given
-            return form
-        self.sources[file] = text
-        return dataclasses.replace(module.forms[0], comment=comment) if comment is not None else module.forms[0]
+            return None, None, form
+        return (
+            file,
+            text,
+            dataclasses.replace(module.forms[0], comment=comment) if comment is not None else module.forms[0],
+        )
 
     def control_max(self, entity: str, attr: str) -> float | None:
         control = self.controls.get((entity, attr))

@@ -94,11 +94,13 @@ def _m(x: float, y: float) -> float:
 
 
 def add(a: Interval, b: Interval) -> Interval:
-    return _out(a[0] + b[0], a[1] + b[1])
+    lo, hi = a[0] + b[0], a[1] + b[1]  # _out inlined: the hot path of every sum
+    return (_DOWN(lo, -INF), _UP(hi, INF)) if lo <= hi else WHOLE
 
 
 def sub(a: Interval, b: Interval) -> Interval:
-    return _out(a[0] - b[1], a[1] - b[0])
+    lo, hi = a[0] - b[1], a[1] - b[0]
+    return (_DOWN(lo, -INF), _UP(hi, INF)) if lo <= hi else WHOLE
 
 
 def neg(a: Interval) -> Interval:
@@ -188,8 +190,10 @@ def point(v: object) -> object:
 _FUNCTIONS_OF: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def enclosure(expr: ast.Expr, library: FunctionLibrary) -> Node:
-    """The closure tree of expr: call it with a mapping variable -> (value, gradient)."""
+def reference_enclosure(expr: ast.Expr, library: FunctionLibrary) -> Node:
+    """The closure tree of expr: call it with a mapping variable -> (value, gradient).
+    It states the enclosures plainly; `enclosure` (generated code, below) is what the
+    learner runs, and a property test holds the two equal."""
     return _Compiler(library).node(expr)
 
 
@@ -348,11 +352,11 @@ def _kind_grad(v: object, g: Grad) -> Grad:
 
 
 def _and(args: list[Node]) -> Node:
-    return _logic(args, lambda ts: Truth(any(t.false for t in ts), all(t.true for t in ts)))
+    return _logic(args, _combine_and)
 
 
 def _or(args: list[Node]) -> Node:
-    return _logic(args, lambda ts: Truth(all(t.false for t in ts), any(t.true for t in ts)))
+    return _logic(args, _combine_or)
 
 
 def _logic(args: list[Node], combine) -> Node:
@@ -360,28 +364,44 @@ def _logic(args: list[Node], combine) -> Node:
     of the operands."""
 
     def f(env):
-        values = [a(env)[0] for a in args]
-        if all(isinstance(v, Truth) for v in values):
-            return (combine(values) if values else combine([TRUE])), None
-        nums = [number(v) for v in values]
-        if any(n is None for n in nums):
-            return None, None
-        out = nums[0]
-        for n in nums[1:]:
-            out = hull(out, n)
-        return out, None
+        return _logic_of([a(env)[0] for a in args], combine)
 
     return f
+
+
+def _logic_of(values: list, combine) -> tuple[object, Grad]:
+    """`_logic` over the arguments' values (shared with the generated code)."""
+    if all(isinstance(v, Truth) for v in values):
+        return (combine(values) if values else combine([TRUE])), None
+    nums = [number(v) for v in values]
+    if any(n is None for n in nums):
+        return None, None
+    out = nums[0]
+    for n in nums[1:]:
+        out = hull(out, n)
+    return out, None
+
+
+def _combine_and(ts: list[Truth]) -> Truth:
+    return Truth(any(t.false for t in ts), all(t.true for t in ts))
+
+
+def _combine_or(ts: list[Truth]) -> Truth:
+    return Truth(all(t.false for t in ts), any(t.true for t in ts))
 
 
 def _not(args: list[Node]) -> Node:
     (a,) = args
 
     def f(env):
-        t = truth(a(env)[0])
-        return (None if t is None else Truth(t.true, t.false)), None
+        return _not_of(a(env)[0])
 
     return f
+
+
+def _not_of(v: object) -> tuple[object, Grad]:
+    t = truth(v)
+    return (None if t is None else Truth(t.true, t.false)), None
 
 
 _LOGIC = {"and": _and, "or": _or, "not": _not}
@@ -427,20 +447,24 @@ def _compare(op: str, args: list[Node]) -> Node:
     test = _COMPARE[op]
 
     def f(env):
-        x, y = a(env)[0], b(env)[0]
-        if x is None or y is None:
-            return None, None
-        if isinstance(x, str) or isinstance(y, str):
-            if isinstance(x, str) and isinstance(y, str):
-                return (TRUE if _STR_COMPARE[op](x, y) else FALSE), None
-            # a symbol and a number: never equal; an ordered comparison faults
-            return ({"=": FALSE, "/=": TRUE}.get(op)), None
-        x, y = number(x), number(y)
-        if x is None or y is None:
-            return None, None
-        return test(x, y), None
+        return _compare_of(op, test, a(env)[0], b(env)[0])
 
     return f
+
+
+def _compare_of(op: str, test, x: object, y: object) -> tuple[object, Grad]:
+    """`_compare` over the arguments' values (shared with the generated code)."""
+    if x is None or y is None:
+        return None, None
+    if isinstance(x, str) or isinstance(y, str):
+        if isinstance(x, str) and isinstance(y, str):
+            return (TRUE if _STR_COMPARE[op](x, y) else FALSE), None
+        # a symbol and a number: never equal; an ordered comparison faults
+        return ({"=": FALSE, "/=": TRUE}.get(op)), None
+    x, y = number(x), number(y)
+    if x is None or y is None:
+        return None, None
+    return test(x, y), None
 
 
 # ---------------------------------------------------------------- numeric operators
@@ -456,47 +480,34 @@ def _numeric(op: str, args: list[Node]) -> Node:
 
         def one(env):
             x = a(env)
-            if type(x[0]) is not tuple:
-                x = _as_number(x)
-                if x is None:
-                    return _NOTHING
-            return unary(*x)
+            return unary(*x) if type(x[0]) is tuple else _unary_slow(unary, x)
 
         return one
     if len(args) == 2:
         a, b = args
-        pair = _PAIRS.get(op)  # the loop over arguments unrolled, the same operations
-        if pair is None:
-
-            def pair(x, y):
-                return fn((x, y))
+        pair = _pair_of(op, fn)
 
         def two(env):
-            x, y = a(env), b(env)
-            if type(x[0]) is not tuple:
-                x = _as_number(x)
-                if x is None:
-                    return _NOTHING
-            if type(y[0]) is not tuple:
-                y = _as_number(y)
-                if y is None:
-                    return _NOTHING
-            return pair(x, y)
+            return _two_slow(pair, a(env), b(env))
 
         return two
 
     def many(env):
-        vals = []
-        for a in args:
-            x = a(env)
-            if type(x[0]) is not tuple:
-                x = _as_number(x)
-                if x is None:
-                    return _NOTHING
-            vals.append(x)
-        return fn(vals)
+        return _many(fn, tuple(a(env) for a in args))
 
     return many
+
+
+def _pair_of(op: str, fn) -> Callable:
+    """The two-argument form of an operator: the loop over arguments unrolled where
+    `_PAIRS` has it (the same operations), else fn over the pair."""
+    pair = _PAIRS.get(op)
+    if pair is None:
+
+        def pair(x, y):
+            return fn((x, y))
+
+    return pair
 
 
 _NOTHING = (None, None)
@@ -535,9 +546,14 @@ def _gmul(g: Grad, k: Interval) -> Grad:
         c = k[0]
         if c == 0.0 and -INF < k[0]:
             return (ZERO,) * len(g)
-        if c >= 0.0:
-            return tuple([_out(_m(lo, c), _m(hi, c)) for lo, hi in g])
-        return tuple([_out(_m(hi, c), _m(lo, c)) for lo, hi in g])
+        out = []
+        for lo, hi in g:  # _out(_m(.., c), _m(.., c)) inlined (c is not 0 here)
+            a = 0.0 if lo == 0.0 else lo * c
+            b = 0.0 if hi == 0.0 else hi * c
+            if c < 0.0:
+                a, b = b, a
+            out.append((_DOWN(a, -INF), _UP(b, INF)) if a <= b else WHOLE)
+        return tuple(out)
     return tuple([mul(x, k) for x in g])
 
 
@@ -913,6 +929,198 @@ _UNARY: dict[str, Callable] = {
     "sign": _sign,
     "floor": _floor,
 }
+
+
+# ---------------------------------------------------------------- generated code
+
+
+def enclosure(expr: ast.Expr, library: FunctionLibrary) -> Node:
+    """The enclosure of expr as generated straight-line Python: called like the closure
+    tree (`reference_enclosure`) and returning the same (value, gradient), bit for bit.
+
+    Each *region* — the expression, each `cond` clause's test and value, each user
+    function's body — is one generated function of the environment: every node is a
+    local computed by the same interval operations as the tree's closure, in the same
+    order, so the closures' calls, argument tuples and environment look-ups go. A
+    variable is read once and a sub-expression met again in a region is read from its
+    local (expressions are pure, and a region evaluates all of its nodes, as the tree
+    does). A `cond` stays the tree's `_cond` over its clauses' generated regions, since
+    it narrows the environment per clause; a user function's body is generated once
+    per library, and a region's code object is kept by its source text."""
+    return _Generator(library).region(expr)
+
+
+_GENERATED_OF: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # library -> {name: Node}
+_CODE: dict[str, object] = {}  # source text -> code object
+CODE_KEPT = 1024
+
+
+def _no_value(env: Mapping) -> tuple[object, Grad]:
+    return _NOTHING  # a user function calling itself, which the checker refuses
+
+
+def _always(env: Mapping) -> tuple[object, Grad]:
+    return (TRUE, ())
+
+
+def _unary_slow(fn, x):
+    x = _as_number(x)
+    return _NOTHING if x is None else fn(*x)
+
+
+def _two_slow(pair, x, y):
+    """pair over two arguments' values used as numbers (shared by the tree)."""
+    if type(x[0]) is not tuple:
+        x = _as_number(x)
+        if x is None:
+            return _NOTHING
+    if type(y[0]) is not tuple:
+        y = _as_number(y)
+        if y is None:
+            return _NOTHING
+    return pair(x, y)
+
+
+def _many(fn, args: tuple):
+    vals = []
+    for x in args:
+        if type(x[0]) is not tuple:
+            x = _as_number(x)
+            if x is None:
+                return _NOTHING
+        vals.append(x)
+    return fn(vals)
+
+
+_RUNTIME = {
+    "_NOTHING": _NOTHING,
+    "_TRUE": TRUE,
+    "_unary_slow": _unary_slow,
+    "_two_slow": _two_slow,
+    "_many": _many,
+    "_logic_of": _logic_of,
+    "_not_of": _not_of,
+    "_compare_of": _compare_of,
+    "_combine_and": _combine_and,
+    "_combine_or": _combine_or,
+}
+
+
+class _Generator:
+    def __init__(self, library: FunctionLibrary) -> None:
+        self.library = library
+        functions = _GENERATED_OF.get(library)
+        if functions is None:
+            functions = _GENERATED_OF[library] = {}
+        self.functions: dict[str, Node] = functions  # user function name -> its body's region
+
+    def region(self, e: ast.Expr) -> Node:
+        r = _Region(self)
+        out = r.emit(e)
+        src = "def _enc(env):\n" + "".join(f"    {line}\n" for line in r.lines) + f"    return {out}\n"
+        code = _CODE.get(src)
+        if code is None:
+            if len(_CODE) >= CODE_KEPT:
+                _CODE.pop(next(iter(_CODE)))
+            code = _CODE[src] = compile(src, "<pug:enclosure>", "exec")
+        namespace = {**_RUNTIME, "_F": self.functions, **r.names}
+        exec(code, namespace)
+        return namespace["_enc"]
+
+    def user(self, name: str) -> None:
+        if name not in self.functions:
+            self.functions[name] = _no_value
+            self.functions[name] = self.region(self.library.forms[name].body)
+
+
+class _Region:
+    """The lines of one generated function; `emit` returns the local (or literal)
+    holding a node's (value, gradient)."""
+
+    def __init__(self, gen: _Generator) -> None:
+        self.gen = gen
+        self.lines: list[str] = []
+        self.names: dict[str, object] = {}
+        self.memo: dict[str, str] = {}
+
+    def temp(self, code: str) -> str:
+        t = f"_t{len(self.lines)}"
+        self.lines.append(f"{t} = {code}")
+        return t
+
+    def name(self, value: object) -> str:
+        n = f"_n{len(self.names)}"
+        self.names[n] = value
+        return n
+
+    def literal(self, v: object) -> str:
+        if isinstance(v, float) and not math.isfinite(v):
+            return self.name(v)
+        return repr(v)
+
+    def emit(self, e: ast.Expr) -> str:
+        key = repr(e)  # not e: 0.0 == -0.0, and the two give different results
+        out = self.memo.get(key)
+        if out is None:
+            out = self.memo[key] = self._emit(e)
+        return out
+
+    def _emit(self, e: ast.Expr) -> str:
+        match e:
+            case ast.Num(value=v):
+                c = self.literal(float(v))
+                return f"(({c}, {c}), ())"
+            case ast.Var(name=n):
+                return self.temp(f"env.get({n!r}, _NOTHING)")
+            case ast.Sym(name=n):
+                if n.startswith("$"):
+                    return self.temp(f"env.get({n!r}, _NOTHING)")
+                return "(_TRUE, ())" if n in TRUE_SYMBOLS else f"({n!r}, ())"
+            case ast.Str(value=v):
+                return f"({v!r}, ())"
+            case ast.Cond(clauses=cs):
+                g = self.gen
+                node = _cond([(g.region(c.test), g.region(c.value), _bound_of(c.test)) for c in cs])
+                return self.temp(f"{self.name(node)}(env)")
+            case ast.Call(op="if", args=(test, then, other)):
+                g = self.gen
+                node = _cond([(g.region(test), g.region(then), _bound_of(test)), (_always, g.region(other), None)])
+                return self.temp(f"{self.name(node)}(env)")
+            case ast.Call(op=op, args=args):
+                return self.call(op, [self.emit(a) for a in args])
+        raise TypeError(f"not an expression: {e!r}")
+
+    def call(self, op: str, xs: list[str]) -> str:
+        if op in ("and", "or"):
+            values = ", ".join(f"{x}[0]" for x in xs)
+            return self.temp(f"_logic_of([{values}], _combine_{op})")
+        if op == "not":
+            (x,) = xs
+            return self.temp(f"_not_of({x}[0])")
+        if op in _COMPARE:
+            x, y = xs
+            return self.temp(f"_compare_of({op!r}, {self.name(_COMPARE[op])}, {x}[0], {y}[0])")
+        if op in _ARITH or op in _UNARY or op in _NARY:
+            fn = _ARITH.get(op) or _NARY.get(op)
+            if fn is None:
+                (x,) = xs
+                u = self.name(_UNARY[op])
+                return self.temp(f"{u}(*{x}) if type({x}[0]) is tuple else _unary_slow({u}, {x})")
+            if len(xs) == 2:
+                x, y = xs
+                p = self.name(_pair_of(op, fn))
+                return self.temp(
+                    f"{p}({x}, {y}) if type({x}[0]) is tuple and type({y}[0]) is tuple else _two_slow({p}, {x}, {y})"
+                )
+            return self.temp(f"_many({self.name(fn)}, ({''.join(x + ', ' for x in xs)}))")
+        if op in self.gen.library.forms:
+            self.gen.user(op)
+            params = self.gen.library.forms[op].params
+            if len(params) != len(xs):
+                raise ValueError(f"'{op}' takes {len(params)} arguments, not {len(xs)}")
+            pairs = ", ".join(f"{p!r}: {x}" for p, x in zip(params, xs, strict=True))
+            return self.temp(f"_F[{op!r}]({{{pairs}}})")
+        raise TypeError(f"unknown operator '{op}'")
 
 
 def functions_read(expr: ast.Expr, library: FunctionLibrary) -> tuple[tuple[str, ast.Function], ...]:
