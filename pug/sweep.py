@@ -309,15 +309,22 @@ def write_results(spec: Spec, rows: list[dict], out: Path) -> list[Path]:
         folder.mkdir(exist_ok=True)
         for r in failed:
             path = folder / f"{family.name}-{r['seed']}.pug"
-            path.write_text(replay_source(sampler.instance(r["seed"]), kb_files, folder, r), encoding="utf-8")
+            path.write_text(replay_source(sampler.instance(r["seed"]), kb_files, folder, r, spec), encoding="utf-8")
             written.append(path)
     return written
 
 
-def replay_source(scenario: ast.Scenario, kb_files: Iterable[str], folder: Path, row: dict) -> str:
+def replay_source(
+    scenario: ast.Scenario, kb_files: Iterable[str], folder: Path, row: dict, spec: Spec | None = None
+) -> str:
+    """A failed instance as a standalone scenario; its replay line carries the options
+    the sweep ran it with (--no-learn, --max-cycles), so the command repeats the run."""
+    options = "" if spec is None or spec.learn else " --no-learn"
+    if spec is not None and spec.max_cycles:
+        options += f" --max-cycles {spec.max_cycles}"
     lines = [
         f";;; A failed sweep instance (seed {row['seed']}): {row['reason']}; collisions {row['collisions']}.",
-        ";;; Replay: pug run THIS-FILE",
+        f";;; Replay: pug run THIS-FILE{options}",
         "",
     ]
     for f in kb_files:

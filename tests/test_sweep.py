@@ -115,6 +115,8 @@ def test_sweep_command_writes_results_and_replayable_failures(tmp_path):
         assert column in header
     failures = sorted((out / "failures").glob("*.pug"))
     assert [f.name for f in failures] == ["approach-0.pug", "approach-1.pug", "approach-2.pug"]
+    # its replay line repeats the sweep's own cycle limit (the file keeps the family's)
+    assert ";;; Replay: pug run THIS-FILE --max-cycles 5\n" in failures[0].read_text()
     # a saved failure is a standalone scenario: it checks and runs (here to the goal)
     assert CliRunner().invoke(main, ["check", str(failures[0])]).exit_code == 0
     session = make_session(failures[0])
