@@ -12,7 +12,10 @@ maintenance subgoal, or drops one intention with the intentions that support it
 improving step is taken until none improves. The goals' final veracity breaks ties.
 Where a subgoal's intentions drive a control opposite to ones already in the set, each
 side is also offered alone (`_with_group`); the side the chosen plan takes is told
-(`on_side`, the trace's `side` event).
+(`on_side`, the trace's `side` event). A plan whose controls cancel now (the stop
+rule's test, `stops.cancelling`) while nothing else acts goes nowhere, like one that
+stalls: a task-plan intention summed with a maintenance one only creeps toward the
+point where they balance, so another side is taken (`_unstall`).
 
 The chosen set is a commitment: while the task plan's own intentions are predicted
 safe they run as they are; otherwise the last motion plan is kept as long as its
@@ -36,6 +39,7 @@ from dataclasses import dataclass
 from pug.beliefs import Belief, BeliefState, instantiate
 from pug.simulate import Simulator, Trajectory
 from pug.state import Goal, Intention, StateProcessor
+from pug.stops import ZERO, cancelling
 from pug.syntax import ast
 from pug.task import GoalNode, TaskPlanner
 
@@ -168,7 +172,7 @@ class MotionPlanner:
         kept = self._still_valid(self.committed, base, state)
         if kept:
             t = self.simulator.rollout(state, kept, goals, self.threshold)
-            if not t.negatives and not self._stalls(t, state, goals):
+            if not t.negatives and not self._nowhere(kept, t, state, goals):
                 self.committed, self._expected = kept, None
                 return kept
         trajectory = self.simulator.rollout(state, base, goals, self.threshold)
@@ -210,7 +214,7 @@ class MotionPlanner:
         if not self.simulator.predicted(state, expected.states[0]):
             return False
         t = self.simulator.rollout(state, self.committed, goals, self.threshold)
-        if t.negatives or self._stalls(t, state, goals):
+        if t.negatives or self._nowhere(self.committed, t, state, goals):
             return False
         self._expected = t
         return True
@@ -275,21 +279,52 @@ class MotionPlanner:
             if value <= best + 1e-9:
                 break
             current, best = cand, value
+        summed = current
         current = self._unstall(current, seen, state, goals)
         chosen = self._chosen = next((t for _v, c, t in seen if c == current), None)
-        self._clean = chosen is not None and not chosen.negatives and not self._stalls(chosen, state, goals)
+        self._clean = chosen is not None and not chosen.negatives and not self._nowhere(current, chosen, state, goals)
         self._last_dropped = [i for i in base if i not in current]
         self.sides = [
             Side(key, kept, over)
             for key, kept, over in sides.get(tuple(current), ())
             if all(i in current for i in kept)
         ]
+        if current != summed:  # a plan whose controls cancelled gave way: the side it left
+            for key, parts in self._cancels(summed, state).items():
+                kept = tuple(i for i, _v in parts if i in current)
+                over = tuple(i for i, _v in parts if i not in current)
+                if kept and over and Side(key, kept, over) not in self.sides:
+                    self.sides.append(Side(key, kept, over))
         self._maintaining = {}
         for node in self.maintenance:
             for i in node.executing():
                 if i in current:
                     self._maintaining.setdefault(i, node.goal)
         return current
+
+    def _nowhere(self, intentions, trajectory: Trajectory, state: BeliefState, goals: list[Goal]) -> bool:
+        """A plan that goes nowhere: it stalls, or its controls cancel now."""
+        return self._stalls(trajectory, state, goals) or bool(self._cancels(intentions, state))
+
+    def _cancels(self, intentions, state: BeliefState) -> dict:
+        """The controls that the intentions, run now, drive opposite ways so that they
+        take away more than half of each other's effect (the stop rule's test,
+        `stops.cancelling`), while no other control acts: key -> [(intention, value)].
+        Summed, such a plan creeps toward the point where the two balance (an approach
+        pushing into a collision cone that a maintenance skill backs out of), and its
+        simulation shows a little progress every cycle that never adds up to arriving;
+        it is judged as going nowhere, so another side is taken (`_unstall`)."""
+        skills = self.processor.skills
+        parts: dict[tuple, list] = {}
+        for i in intentions:
+            cskill = skills[i.skill]
+            if cskill.affordance(i, state) > 0.0:
+                for ident, attr, value in cskill.control_values(i, state):
+                    parts.setdefault((ident, attr), []).append((i, value))
+        cancel = cancelling(parts)
+        if not cancel or any(k not in cancel and abs(sum(v for _i, v in p)) > ZERO for k, p in parts.items()):
+            return {}  # nothing cancels, or another control acts (a turn while the moves cancel)
+        return cancel
 
     def _stalls(self, trajectory: Trajectory, state: BeliefState, goals: list[Goal]) -> bool:
         """No progress toward the goals over the horizon."""
@@ -304,13 +339,14 @@ class MotionPlanner:
         return any(b.veracity >= CONTACT for _s, b in trajectory.negatives)
 
     def _unstall(self, chosen, seen, state, goals) -> list[Intention]:
-        """A plan that goes nowhere is a failure too. When the best plan stalls, take the
-        best one that progresses while every harm it predicts stays less than half true
-        (a near miss, never a contact); if there is none, the safe stall stands."""
+        """A plan that goes nowhere is a failure too. When the best plan stalls or its
+        controls cancel, take the best one that progresses, without cancelling, while
+        every harm it predicts stays less than half true (a near miss, never a contact);
+        if there is none, the safe stall stands."""
         by_set = {tuple(c): t for _v, c, t in seen}
-        if tuple(chosen) in by_set and not self._stalls(by_set[tuple(chosen)], state, goals):
+        if tuple(chosen) in by_set and not self._nowhere(chosen, by_set[tuple(chosen)], state, goals):
             return chosen
-        moving = [(v, c) for v, c, t in seen if not self._stalls(t, state, goals) and not self._contact(t)]
+        moving = [(v, c) for v, c, t in seen if not self._nowhere(c, t, state, goals) and not self._contact(t)]
         return max(moving, key=lambda vc: vc[0])[1] if moving else chosen
 
     def _with_group(self, current, group, roots, support) -> list[tuple[list[Intention], tuple]]:

@@ -9,8 +9,9 @@ the object is to the robot's right.
 Each step, per robot:
 
 1. the commanded ^move-rate (clamped to +-0.1, and to the fuel left) moves the robot
-   along its heading; the position is then kept inside the world (a robot pushing
-   against an edge slides along it);
+   along its heading, cut short where the robot meets the world's edge (it stops
+   there on the line of its heading; it does not slide along the edge, which the
+   knowledge base cannot predict);
 2. a move that would make the robot overlap an object more than it already does is
    refused (the robot stays put). Touching an *obstacle* this way is a collision,
    reported once per contact: it is reported again only after a step without contact.
@@ -20,7 +21,9 @@ Each step, per robot:
    decreases by it, so every object's ^angle changes by -t.
 
 Step 1 then 4 is exactly what the rover knowledge base's processes predict
-(move-wrt-object with *dd and *da, then turn-wrt-object), away from edges and objects.
+(move-wrt-object with *dd and *da, then turn-wrt-object), away from edges and objects;
+at an edge or an object the move is cut short or refused, so the robot never leaves
+the line they predict (mental simulation sees every contact the world can make).
 
 `history` holds the ground truth (`truth()`) before the first step and after each one,
 so `history[k]` is the state the agent saw on cycle k; plots are drawn from it.
@@ -99,9 +102,7 @@ class Rover2D:
             m = r["move-rate"] if r["fuel"] > 0.0 else 0.0
             if abs(m) > r["fuel"]:
                 m = math.copysign(r["fuel"], m)
-            h = math.radians(r["heading"])
-            x = min(max(r["x"] + m * math.cos(h), r["radius"]), SIZE - r["radius"])
-            y = min(max(r["y"] + m * math.sin(h), r["radius"]), SIZE - r["radius"])
+            x, y = _along_heading(r, m)
             blocked = False
             for o in self.objects:
                 reach = r["radius"] + o["radius"]
@@ -147,6 +148,23 @@ def wrap180(a: float) -> float:
     if r <= 0.0:
         r += 360.0
     return r - 180.0
+
+
+def _along_heading(robot: dict, m: float) -> tuple[float, float]:
+    """Where a move of m along the robot's heading ends: cut short where the robot
+    meets the world's edge, never slid along it. The knowledge has no edges; a move
+    cut short lies on the line it predicts, while a slide goes where nothing predicts
+    (clutter seeds 303, 437 and 582 slid into an obstacle beside the edge)."""
+    h = math.radians(robot["heading"])
+    lo, hi = robot["radius"], SIZE - robot["radius"]
+    f = 1.0  # the share of the move that stays inside
+    for pos, d in ((robot["x"], m * math.cos(h)), (robot["y"], m * math.sin(h))):
+        if pos + d > hi and d > 0.0:
+            f = min(f, (hi - pos) / d)
+        elif pos + d < lo and d < 0.0:
+            f = min(f, (lo - pos) / d)
+    f = max(f, 0.0)
+    return robot["x"] + f * m * math.cos(h), robot["y"] + f * m * math.sin(h)
 
 
 def _clamp(v: float, m: float) -> float:
