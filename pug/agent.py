@@ -133,7 +133,10 @@ class Agent:
             learner=self._learn if self.learner else None,
             threshold=self.threshold,
         )
+        previous = getattr(self, "motion", None)
         self.motion = MotionPlanner(self.processor, self.task, self.threshold, on_side=self._side)
+        if previous is not None:
+            self.motion.carry(previous)
         self.motion.simulator.states_simulated = simulated  # a count over the whole run
         self.version = self.kb.version
         if self.bus.wants(PLAN):

@@ -29,10 +29,20 @@ When HOPELESS_AFTER searches in a row fail, the search backs off: the last one's
 plan runs for 1, 2, 4 ... up to MAX_SKIP cycles before the next search (hopeless
 instances would otherwise search every cycle to the limit), but never once it is
 predicted to make contact.
+
+A goal whose progress is blocked (two horizons that closed less than BLOCKED_GAIN of
+what it lacks while searches ran: a local minimum, such as the face of a wall between
+the robot and its target) gets a *detour*: a belief of a concept the knowledge base gives neither a value
+(a motive) nor a role (a condition of a concept or skill), over the goal's first
+participant, not yet true and never tried — in the rover kb, `robot-in-gap`, the
+midpoint of an open gap the robot fits through. The nearest one (the highest veracity)
+is pursued as the goal in its place, with the search's maintenance as for any goal,
+until it holds or goes nowhere for a horizon; then planning returns to the goal.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -49,6 +59,8 @@ MAX_SKIP = 16  # at most this many cycles between searches while they keep faili
 STALL = 1e-4  # goal veracity gained over a horizon below which a plan goes nowhere
 CONTACT = 0.5  # a predicted harm this true is a contact; below it, a near miss
 PROGRESS_WEIGHT = 1.0  # weight of the goals' final veracity in a trajectory's value
+BLOCKED_HORIZONS = 2  # a window this many horizons long judges whether progress is blocked
+BLOCKED_GAIN = 0.05  # progress is blocked when the window closed less of what the goals lack
 
 
 @dataclass(frozen=True, slots=True)
@@ -87,6 +99,10 @@ def _never_negative(e: ast.Expr | None) -> bool:
         case ast.Call(op="if", args=(_, a, b)):
             return _never_negative(a) and _never_negative(b)
     return False
+
+
+def _condition_type(condition: ast.Condition) -> str:
+    return condition.pattern.type if isinstance(condition, ast.Not) else condition.type
 
 
 def supporters(nodes: list[GoalNode]) -> dict[Intention, set[Intention]]:
@@ -135,6 +151,16 @@ class MotionPlanner:
         self._since_best = 0  # cycles planned since the world last beat it
         self._chosen: Trajectory | None = None  # the trajectory the last search chose
         self._expected: Trajectory | None = None  # what the plan in force predicts from here
+        self._window: deque[float] = deque(maxlen=BLOCKED_HORIZONS * self.simulator.horizon + 1)  # summed veracities
+        self._planned = 0  # cycles planned
+        self._searched = -1  # the cycle of the last search
+        self.detour: Goal | None = None  # pursued in the goal's place while progress is blocked
+        self.tried: set[Goal] = set()  # detours reached or abandoned: never taken again
+
+    def carry(self, previous: MotionPlanner) -> None:
+        """Keep a detour under way, and those tried, across a rebuild of the planners
+        (learning recompiles them, and a detour's own skills are learned as it starts)."""
+        self.detour, self.tried = previous.detour, previous.tried
 
     def value(self, trajectory: Trajectory, goals: list[Goal]) -> float:
         final = trajectory.states[-1] if trajectory.states else None
@@ -153,12 +179,15 @@ class MotionPlanner:
         return chosen
 
     def _plan(self, trees: list[GoalNode], state: BeliefState) -> list[Intention]:
+        trees = self._detour_trees(trees, state)
         goals = [t.goal for t in trees]
         now = sum(g.veracity(state) for g in goals)
         if now > self._best + STALL:
             self._best, self._since_best = now, 0
         else:
             self._since_best += 1
+        self._planned += 1
+        self._window.append(now)
         base: list[Intention] = []
         for tree in trees:
             for i in tree.executing():
@@ -189,6 +218,7 @@ class MotionPlanner:
                 self._skip -= 1
                 return self.committed
         self.committed = self.search(trees, state, base, trajectory, goals)
+        self._searched = self._planned
         self._expected = self._chosen
         # a search fails when it finds no harmless plan that moves, or when the world has
         # gone nowhere for a whole horizon: the progress its plans predicted did not come
@@ -199,6 +229,69 @@ class MotionPlanner:
         if self._failed >= HOPELESS_AFTER:  # back off: 1, 2, 4 ... MAX_SKIP cycles
             self._skip = min(2 ** (self._failed - HOPELESS_AFTER), MAX_SKIP)
         return self.committed
+
+    def _detour_trees(self, trees: list[GoalNode], state: BeliefState) -> list[GoalNode]:
+        """The trees to plan for: the goals' own, or a detour's while one is under way.
+        A detour starts when the goals' progress is blocked, and ends when it holds or
+        the world has gone nowhere toward it for a horizon."""
+        detour = self.detour
+        if detour is not None:
+            v = detour.veracity(state)
+            if v >= self.threshold or self._blocked(1):
+                self.tried.add(detour)
+                self.detour = detour = None
+                self._restart()
+        elif self._blocked(len(trees)):
+            detour = self._choose_detour([t.goal for t in trees], state)
+        if detour is None:
+            return trees
+        node = self.task.expand(detour, state, self.threshold, 0, frozenset(), (), "motion-planning")
+        if not node.executing() and not self.task.learned:  # no skill serves it, none was learned
+            self.tried.add(detour)
+            self.detour = None
+            return trees
+        if detour != self.detour:  # a new detour: the search's history was about the goals
+            self.detour = detour
+            self._restart()
+        return [node]
+
+    def _blocked(self, n: int) -> bool:
+        """Whether the progress of the n goals planned for is blocked: over the whole
+        window the world closed less than BLOCKED_GAIN of what they lacked at its start,
+        while the task plan was predicted to do harm (a search ran: a plan merely turning
+        toward its target, or slowing near it, is not blocked). Failed searches alone do
+        not block: among obstacles they come and go on the way, and taking a detour on 4
+        in a row sent clutter's robot from gap to gap (docs/sweeps.md)."""
+        w = self._window
+        if len(w) < w.maxlen or self._searched < self._planned - len(w):
+            return False
+        return w[-1] - w[0] < BLOCKED_GAIN * (n - w[0])
+
+    def _restart(self) -> None:
+        """Forget the search's history: it was about other goals."""
+        self._best, self._since_best, self._failed, self._skip = -1.0, 0, 0, 0
+        self._window.clear()
+        self.committed, self._expected, self._chosen, self._searched_base = [], None, None, []
+
+    def _choose_detour(self, goals: list[Goal], state: BeliefState) -> Goal | None:
+        """The nearest untried detour: the belief of highest veracity (below the
+        threshold, above 0) of a concept with neither value nor role, whose first
+        participant is the goals' first (the agent the goal is about)."""
+        kb = self.processor.kb
+        roles = {m.head.type for m in kb.motives} | {g.predicate for g in goals}
+        for form in (*kb.concepts.values(), *kb.skills.values()):
+            roles.update(_condition_type(c) for c in form.conditions)
+        agents = {g.id[0] if isinstance(g.id, tuple) else g.id for g in goals}
+        best: tuple | None = None
+        for name in sorted(set(kb.concepts) - roles):
+            for belief in state.beliefs.get(name, {}).values():
+                ident = belief.id if isinstance(belief.id, tuple) else (belief.id,)
+                goal = Goal(name, belief.id)
+                if ident[0] in agents and 0.0 < belief.veracity < self.threshold and goal not in self.tried:
+                    key = (belief.veracity, belief.text())
+                    if best is None or key[0] > best[0]:
+                        best = (*key, goal)
+        return best[2] if best else None
 
     def _foresaw(self, state: BeliefState, base: list[Intention], goals: list[Goal]) -> bool:
         """Whether the last search's plan still stands without searching again: the world
