@@ -35,9 +35,6 @@ LEARNER_GAPS: dict[str, str] = {
     "each axis's rest point brakes with the one error signal (1 - V) that both axes share, so each chain "
     "skill's affordance reads the other axis and the learner adds cross supports (north for east ...) "
     "(11 skills in all), and the run ends at its cycle limit at 0.23 (docs/learning.md section 7)",
-    "primer": "case 7, a control that opens its own gate (a pump primed by its own strokes): one step "
-    "gains nothing at prime 0, and the prime, which its affordance reads, is changed only by the control "
-    "the task planner has taken higher in the branch (docs/learning.md section 7)",
 }
 
 
@@ -60,6 +57,10 @@ NEVER_SET: dict[str, list[tuple[str, str]]] = {
     "kinds": [("C1", "valve")],  # the cold inlet
     "middle-id": [("R2", "amp")],  # the relay not in the goal
     "irrigation": [("P2", "flow")],  # its canal is dry
+    "house": [("B1", "burner")],  # the boiler of the other house
+    "owner": [("F1", "speed")],  # the fan in the room the guest is not in
+    "twin-feed": [("P1", "drive")],  # its power is off
+    "transfer": [("P2", "speed")],  # the pump the wrong way
 }
 
 

@@ -738,3 +738,23 @@ def test_an_affordance_target_whose_gain_can_sink_to_its_floor_keeps_that_clause
         assert core(env) == pytest.approx((-0.01 - 5e-07) / 0.2)
         assert core({"l": 0.5, "o": 0.6}) == pytest.approx(0.07 / 0.2)  # above the floor: ?best / S
         assert core({"l": 0.5, "o": 0.45}) < core({"l": 0.5, "o": 0.49}) < 0.0  # graded toward the floor
+
+
+def test_a_negated_conjunction_grades_the_condition_that_decides_it():
+    """(not (danger ...)), danger the conjunction of lit and leaking (tests/domains/
+    gas-leak.pug): where the flame is within lit's graded range it alone decides the
+    veracity, so the core moves with the flame and not with a leak still fully on;
+    where both still fully hold (veracity 0) progress on either is progress."""
+    kb = load([str(Path(__file__).parent / "domains" / "gas-leak.pug")])
+    target = analyse_target(kb, Goal("danger", ("S1", "P1"), negated=True))
+    library = FunctionLibrary({**kb.functions, **{f.name: f for f in target.functions}})
+    core = compile_expr(target.core, library)
+    veracity = compile_expr(target.veracity, library)
+    at = {"f": 4.0, "g": 3.0}  # lit 0.75, leaking clipped at 1
+    assert veracity(at) == pytest.approx(0.25)
+    assert core({"f": 4.0, "g": 2.5}) == pytest.approx(core(at))  # the leak alone: no rise, as in the veracity
+    assert core({"f": 3.6, "g": 3.0}) > core(at)
+    both = {"f": 6.0, "g": 3.0}  # both fully hold: veracity 0
+    assert veracity(both) == 0.0
+    assert core({"f": 6.0, "g": 2.7}) > core(both) and core({"f": 5.6, "g": 3.0}) > core(both)
+    assert core({"f": 4.9, "g": 3.0}) > core({"f": 5.1, "g": 3.0})  # entering the graded region rises

@@ -102,16 +102,30 @@ def _target(concept, negated, head_ids, core, veracity, elements, reads, taken, 
 def _negated_conjunction(kb: KnowledgeBase, goal: Goal, concept: ast.Concept, head_ids, taken: set) -> Target:
     """(not C) for a concept C that is only its :conditions, a conjunction: it holds as
     soon as one condition fails, so its veracity is 1 - the least of theirs (the
-    belief's, §2.2) and its graded core the SUM of each condition's distance from
-    holding, 1 - core (core for a negated condition): progress on any one of them is
-    progress, where the least of them would be flat while another condition is the
-    lower (an alarm disarmed by degrees beside a sensor that is simply live)."""
+    belief's, §2.2). Its graded core follows that veracity where one can move it: 1 -
+    the least of the conditions' graded cores (1 - core for a negated condition) while
+    that least is below 1, so only progress on the condition that decides the veracity
+    counts there. Where every condition still fully holds (each core 1 or more, the
+    veracity 0) it is the SUM of each one's distance above 1, so progress on any of them
+    is progress (an alarm disarmed by degrees beside a sensor that is simply live,
+    whose least would be flat at 1); the sum is 0 or less, so the core rises on
+    entering the graded region."""
     items = [(p.type, {s.attr: s.value for s in p.slots}) for p in concept.elements]
     cores, functions = _conditions_veracity(kb, concept.conditions, {}, items, taken, (), graded=True)
     vs, more = _conditions_veracity(kb, concept.conditions, {}, [(t, dict(sl)) for t, sl in items], set(taken), ())
     if not cores:
         raise LearningFailure(f"{goal.text()}: no condition of '{concept.name}' has a veracity to analyse")
-    core = algebra.fold(ast.Call("+", tuple(ast.Call("-", (ast.Num(1.0), c)) for c in cores)))
+    one = ast.Num(1.0)
+    least = cores[0] if len(cores) == 1 else ast.Call("min", tuple(cores))
+    above = ast.Call("+", tuple(ast.Call("-", (one, ast.Call("max", (one, c)))) for c in cores))
+    core = algebra.fold(
+        ast.Cond(
+            (
+                ast.CondClause(ast.Call("<", (least, one)), ast.Call("-", (one, least))),
+                ast.CondClause(ast.Sym("t"), above),
+            )
+        )
+    )
     veracity = ast.Call("-", (ast.Num(1.0), vs[0] if len(vs) == 1 else ast.Call("min", tuple(vs))))
     elements = tuple(ast.Pattern(t, tuple(ast.Slot(a, v) for a, v in sl.items())) for t, sl in items)
     reads = reads_of(core, elements)
