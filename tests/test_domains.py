@@ -31,6 +31,9 @@ NAMES = [p.stem for p in DOMAINS]
 
 # domain -> what the learner on main lacks for it (the case of issue 9)
 LEARNER_GAPS: dict[str, str] = {
+    "primer": "case 7, a control that opens its own gate (a pump primed by its own strokes): one step "
+    "gains nothing at prime 0, and the prime, which its affordance reads, is changed only by the control "
+    "the task planner has taken higher in the branch (docs/learning.md section 7)",
     "drone": "case 7, two chains in one target (a drone's two axes, each control -> speed -> coordinate): "
     "each axis's rest point brakes with the one error signal (1 - V) that both axes share, so each chain "
     "skill's affordance reads the other axis and the learner adds cross supports (north for east ...) "
