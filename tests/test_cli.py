@@ -7,6 +7,7 @@ rejects before anything runs."""
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import pytest
 from conftest import SCENARIOS
@@ -250,7 +251,7 @@ def test_the_python_api_raises_the_same_readable_fault(tmp_path):
     assert shown[1] == "    (/ 0.5 ?l))" and "  the learned function *low, learned in this run:" in shown
 
 
-DOMAINS = SCENARIOS.parent / "tests" / "domains"
+DOMAINS = Path(__file__).parent / "domains"
 
 
 def _commented(text: str) -> str:
