@@ -146,7 +146,12 @@ def run(scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, quiet, 
 @main.command()
 @click.argument("scenario", type=click.Path())
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write learned knowledge here (atomically).")
-@click.option("--force", is_flag=True, help="Overwrite OUTPUT even if it holds hand-written knowledge.")
+@click.option(
+    "--force",
+    is_flag=True,
+    help="Write OUTPUT even if it holds hand-written knowledge: merge into it when it "
+    "is loaded (--kb, or the scenario itself), else replace it.",
+)
 @_run_options
 @user_errors
 def learn(scenario, output, force, kb_paths, trace_path, plot_path, no_learn, max_cycles, quiet, verbose) -> None:

@@ -150,8 +150,26 @@ def test_learn_refuses_to_overwrite_a_hand_written_file(tmp_path, monkeypatch):
     Path("mine.pug").write_text("; my own knowledge\n")
     r = CliRunner().invoke(main, ["learn", str(SCENARIOS / "approach.pug"), "-o", "mine.pug", "-q"])
     assert r.exit_code == 2
-    assert "mine.pug:1:1: error: refusing to overwrite" in r.output
+    assert "mine.pug:1:1: error: refusing to overwrite" in r.output and "--force replaces it" in r.output
     assert Path("mine.pug").read_text() == "; my own knowledge\n"
+
+
+def test_learn_onto_a_loaded_file_says_force_merges(tmp_path, monkeypatch):
+    """-o naming a file that is also loaded (a --kb) is refused with what --force does
+    there: merge, never replace (issue 9 point 9: it never loses a form)."""
+    monkeypatch.chdir(tmp_path)
+    Path("mine.pug").write_text("; my own knowledge\n(concept (lit ^id ?x) :elements ((robot ^id ?x)))\n")
+    before = Path("mine.pug").read_text()
+    r = CliRunner().invoke(main, ["learn", str(SCENARIOS / "approach.pug"), "--kb", "mine.pug", "-o", "mine.pug", "-q"])
+    assert r.exit_code == 2
+    assert "mine.pug:1:1: error: refusing to write into" in r.output and "--force merges" in r.output
+    assert "replaces" not in r.output and Path("mine.pug").read_text() == before
+    r = CliRunner().invoke(
+        main, ["learn", str(SCENARIOS / "approach.pug"), "--kb", "mine.pug", "-o", "mine.pug", "-q", "--force"]
+    )
+    assert r.exit_code == 0, r.output
+    merged = Path("mine.pug").read_text()
+    assert merged.startswith(before) and "(skill (move-plus-to-robot-at" in merged
 
 
 def test_learn_prints_to_stdout_by_default(tmp_path):

@@ -39,7 +39,7 @@ def learned_text(session, out_path: Path | None) -> tuple[str, dict[str, int]]:
     base = Path(out_path).resolve().parent if out_path is not None else Path.cwd()
     me = Path(out_path).resolve() if out_path is not None else None
     where = stable_name(session.scenario_file) or session.scenario_file
-    kept = next((kb.sources[f] for f in kb.files if Path(f).resolve() == me), None)
+    kept = _loaded_text(kb, me) if me is not None else None
     reached = _reached(me) if kept is not None else set()
     includes = [
         print_form(ast.Include(include_path(real, base)))
@@ -65,6 +65,11 @@ def learned_text(session, out_path: Path | None) -> tuple[str, dict[str, int]]:
     return "\n".join(parts), starts
 
 
+def _loaded_text(kb, path: Path) -> str | None:
+    """The text of `path` (resolved) when the run loaded it, else None."""
+    return next((kb.sources[f] for f in kb.files if Path(f).resolve() == path), None)
+
+
 def _reached(path: Path, seen: set[Path] | None = None) -> set[Path]:
     """Every file that `path`'s includes reach, directly or through others (resolved)."""
     seen = set() if seen is None else seen
@@ -85,7 +90,8 @@ def _reached(path: Path, seen: set[Path] | None = None) -> set[Path]:
 
 
 def write_learned(session, path: Path, *, force: bool = False) -> tuple[str, dict[str, int]]:
-    """Write atomically; refuse to replace a file pug did not write, unless forced.
+    """Write atomically; refuse to write a file pug did not write, unless forced (then a
+    file the run loaded is merged into, `learned_text`, and any other replaced).
     Returns the text written and where each learned form starts (`learned_text`)."""
     from pug.fmt import write_atomic
 
@@ -96,9 +102,15 @@ def write_learned(session, path: Path, *, force: bool = False) -> tuple[str, dic
         except OSError:
             head = []
         if head != [HEADER]:
-            raise PugError(
-                Span(str(path), 1, 1), "refusing to overwrite a file that pug learn did not write (use --force)"
+            loaded = _loaded_text(session.kb, path.resolve()) is not None
+            # say what --force would do: a loaded file is merged into, never replaced
+            what = (
+                "refusing to write into a file that pug learn did not write (--force merges the learned "
+                "forms into it, after its own text, which is kept whole)"
+                if loaded
+                else "refusing to overwrite a file that pug learn did not write (--force replaces it)"
             )
+            raise PugError(Span(str(path), 1, 1), what)
     text, starts = learned_text(session, path)
     try:
         write_atomic(path, text)
