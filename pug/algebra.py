@@ -233,6 +233,44 @@ def pieces(e: ast.Expr, limit: int = 64) -> list[ast.Expr]:
     return out if len(out) <= limit else []
 
 
+def terms(e: ast.Expr, functions: Mapping[str, ast.Function] | None = None) -> list[tuple[float, ast.Expr]] | None:
+    """e as a sum of constant multiples of terms, [(c, term), ...]: sums and differences
+    flattened, a constant factor or divisor distributed over them, a user function read
+    through its body; any other expression is one term (a constant is c x 1). A
+    drone's ``(- 1 (/ (+ (abs (- ?a ?x)) (abs (- ?b ?y))) 4))`` is 1 - |a - x| / 4 -
+    |b - y| / 4. None for an expansion larger than MAX_TERMS."""
+    out: list[tuple[float, ast.Expr]] = []
+
+    def walk(x: ast.Expr, c: float, depth: int) -> bool:
+        if len(out) > MAX_TERMS:
+            return False
+        match x:
+            case ast.Num(value=v) if isinstance(v, int | float):
+                out.append((c * float(v), ast.Num(1.0)))
+                return True
+            case ast.Call(op="+", args=args):
+                return all(walk(a, c, depth) for a in args)
+            case ast.Call(op="-", args=(a,)):
+                return walk(a, -c, depth)
+            case ast.Call(op="-", args=(a, *rest)):
+                return walk(a, c, depth) and all(walk(b, -c, depth) for b in rest)
+            case ast.Call(op="*", args=args) if sum(not isinstance(a, ast.Num) for a in args) <= 1:
+                k = math.prod(float(a.value) for a in args if isinstance(a, ast.Num))
+                inner = [a for a in args if not isinstance(a, ast.Num)]
+                return walk(inner[0], c * k, depth) if inner else walk(ast.Num(k), c, depth)
+            case ast.Call(op="/", args=(a, *rest)) if rest and all(
+                isinstance(b, ast.Num) and b.value for b in rest
+            ):
+                return walk(a, c / math.prod(float(b.value) for b in rest), depth)
+            case ast.Call(op=op, args=args) if functions and op in functions and depth < _INLINE:
+                fn = functions[op]
+                return walk(substitute(fn.body, dict(zip(fn.params, args, strict=True))), c, depth + 1)
+        out.append((c, x))
+        return True
+
+    return out if walk(e, 1.0, 0) else None
+
+
 def clip01(e: ast.Expr) -> ast.Expr:
     """``(max 0.0 (min 1.0 e))``: a veracity as belief processing clips it."""
     return ast.Call("max", (ast.Num(0.0), ast.Call("min", (ast.Num(1.0), e))))

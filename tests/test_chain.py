@@ -11,6 +11,7 @@ from click.testing import CliRunner
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from pug import algebra
 from pug.cli import main
 from pug.expr import FunctionLibrary, compile_expr
 from pug.learn.analyse import linear_in
@@ -270,3 +271,43 @@ def test_pieces_choose_one_argument_of_each_clip():
     found = {str(p) for p in algebra.pieces(_expr("(+ (min ?a 1.0) (max ?b 0.0 2.0))"))}
     assert len(found) == 6
     assert algebra.pieces(_expr("(+ " + " ".join(f"(min ?x{i} 0.0)" for i in range(7)) + ")")) == []
+
+
+LANDED = Goal("landed", ("D1", "P1"))
+
+
+def test_two_chains_in_one_target_are_each_judged_on_their_own_part():
+    """drone.pug: landed is a sum over two axes, each control -> speed -> coordinate;
+    each axis's controls are judged on that axis's part of the core at rest, which
+    reads nothing of the other axis (else its skill reads the other axis's distance
+    through the braking, and the learner adds supports across the axes)."""
+    kb, _target, chain = chain_of("drone", LANDED)
+    assert chain is not None and len(chain.parts) == 2
+    names = sorted(p.target.functions[-1].name for p in chain.parts)
+    assert names == ["*landed-x-rest", "*landed-y-rest"]
+    for part in chain.parts:
+        fn = part.target.functions[-1]
+        axis = {"x", "u"} if "x" in fn.params else {"y", "w"}
+        assert set(fn.params) - {"a", "b"} == axis, fn.params
+        assert [c.attr for c in part.retrieval.controls()] == (["east"] if "x" in axis else ["north"])
+
+
+def test_a_drone_learns_one_skill_per_axis_and_sign_and_no_cross_support(tmp_path):
+    out = tmp_path / "learned.pug"
+    r = CliRunner().invoke(main, ["learn", str(DOMAINS / "drone.pug"), "-o", str(out), "-q"])
+    assert r.exit_code == 0, r.output
+    kb = load([out])
+    assert set(kb.skills) == {f"{c}-{s}-to-landed" for c in ("east", "north") for s in ("plus", "minus")}
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("(- 1.0 (/ (+ (abs ?x) (* 5.0 (abs ?u))) 4.0))", [(1.0, "1.0"), (-0.25, "(abs ?x)"), (-1.25, "(abs ?u)")]),
+        ("(+ ?a (- ?b ?c))", [(1.0, "?a"), (1.0, "?b"), (-1.0, "?c")]),
+        ("(* ?a ?b)", [(1.0, "(* ?a ?b)")]),
+    ],
+)
+def test_terms_read_a_core_as_a_sum(text, expected):
+    got = algebra.terms(_expr(text))
+    assert got == [(pytest.approx(c), _expr(t)) for c, t in expected]

@@ -34,10 +34,6 @@ LEARNER_GAPS: dict[str, str] = {
     "primer": "case 7, a control that opens its own gate (a pump primed by its own strokes): one step "
     "gains nothing at prime 0, and the prime, which its affordance reads, is changed only by the control "
     "the task planner has taken higher in the branch (docs/learning.md section 7)",
-    "drone": "case 7, two chains in one target (a drone's two axes, each control -> speed -> coordinate): "
-    "each axis's rest point brakes with the one error signal (1 - V) that both axes share, so each chain "
-    "skill's affordance reads the other axis and the learner adds cross supports (north for east ...) "
-    "(11 skills in all), and the run ends at its cycle limit at 0.23 (docs/learning.md section 7)",
 }
 
 

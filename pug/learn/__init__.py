@@ -112,8 +112,28 @@ class Learner:
 
     # ------------------------------------------------------------ the pipeline
     def acquire(self, goal: Goal, state: BeliefState, exclude: frozenset) -> list[tuple]:
-        """(skill, affordance concept, new functions) for each control worth a skill."""
+        """(skill, affordance concept, new functions) for each control worth a skill;
+        where a chain's target is a sum over several chains, each chain's controls are
+        judged on its own part (pug/learn/chain.py `Chain.parts`)."""
         target, retrieval, chain = self._analysed(goal)
+        exclude = exclude | self._siblings(goal, state)
+        if chain is None or not chain.parts:
+            return self._acquired(goal, state, exclude, target, retrieval, chain)
+        learned, failures, written = [], [], set()
+        for part in chain.parts:
+            try:
+                found = self._acquired(goal, state, exclude, part.target, part.retrieval, part)
+            except LearningFailure as exc:
+                failures.append(str(exc))
+                continue
+            for skill, concept, functions in found:
+                learned.append((skill, concept, tuple(f for f in functions if f.name not in written)))
+                written.update(f.name for f in functions)
+        if not learned and failures:
+            raise LearningFailure("; ".join(failures))
+        return learned
+
+    def _acquired(self, goal, state, exclude, target: Target, retrieval: Retrieval, chain: Chain | None) -> list[tuple]:
         controls = retrieval.controls()
         if not controls:
             raise LearningFailure(f"{goal.text()}: the processes that change it have no control attribute")
@@ -190,6 +210,26 @@ class Learner:
                 break
             target, retrieval = deeper, retrieve(self.kb, deeper, goal.text())
         return target, retrieval, chain
+
+    def _siblings(self, goal: Goal, state: BeliefState) -> frozenset:
+        """When `goal` is the affordance of a skill whose target is a sum over several
+        chains (a drone's two axes), the controls of every chain of that target, as
+        (entity id, attribute): each is judged on its own chain's part, so another
+        axis's control is no support (it could raise this affordance only through the
+        (1 - V) both skills' steps share, by moving its own axis off the goal or
+        instead of the skill that serves it)."""
+        for served in _served(self.kb, goal):
+            try:
+                _t, _r, chain = self._analysed(served)
+            except LearningFailure:
+                return frozenset()
+            out = set()
+            for part in chain.parts if chain is not None else ():
+                here = _here(self.kb, part.target, part.retrieval, served, state)
+                if here is not None:
+                    out.update((here[1].get(c.entity_var), c.attr) for c in part.retrieval.controls())
+            return frozenset(out)
+        return frozenset()
 
     def _above(self, goal: Goal, state: BeliefState) -> list[tuple[Goal, Analysis]]:
         """The goals the skills above `goal` serve, each analysed in the current state:

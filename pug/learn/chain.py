@@ -74,6 +74,9 @@ class Chain:
     target: Target
     retrieval: Retrieval
     rates: tuple[tuple[str, float], ...]  # each rate and its value at rest
+    # several chains in one target whose core is a sum over them (a drone's two axes):
+    # each chain's own part of the core at rest, its controls judged on that part alone
+    parts: tuple[Chain, ...] = ()
 
     def graded(self, analysis: Analysis, choice: Choice) -> Choice:
         """The choice with ?umax the largest gain a full step of its control, either
@@ -116,7 +119,7 @@ def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: s
     chains = {level: [level] for level in levels}
     increments = dict(levels)  # every variable of a chain but the driven rate -> its increment
     ahead, deeper, open_ = target, retrieval, dict(levels)
-    strength: list[ast.Expr] = []
+    strength: dict[str, list[ast.Expr]] = {}  # driven rate -> each control's full step on it
     friction: dict[str, float] = {}  # driven rate -> the share of it its own drift takes off a step
     gates = _gate_spans(kb, library)
     for _depth in range(MAX_DEPTH):
@@ -136,8 +139,8 @@ def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: s
                 friction[rate] = _friction(deeper, rate, rest, library)
                 for step in _gains(deeper, rate):
                     opened = _opened(step, deeper, gates, library)
-                    if opened not in strength:
-                        strength.append(opened)
+                    if opened not in strength.setdefault(rate, []):
+                        strength[rate].append(opened)
             else:
                 drift = _drift(deeper, rate)
                 if drift is None:
@@ -166,7 +169,13 @@ def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: s
     core, functions = _as_function(kb, target, core)
     rest = _with_core(target, core, deeper.elements, deeper.taken, functions)
     rest_rates = tuple(sorted((r, float(v.value)) for r, v in at_rest.items()))
-    return Chain(rest, retrieve(kb, rest, goal_text), rest_rates)
+    parts = []
+    for level, own in (_split(target, chains, library) or {}).items() if not lags else ():
+        attr = next(a for v, _i, a in target.reads if v == level)
+        part, part_functions = _as_function(kb, target, algebra.fold(algebra.substitute(own, mapping)), attr)
+        part_target = _with_core(target, part, deeper.elements, deeper.taken, part_functions)
+        parts.append(Chain(part_target, retrieve(kb, part_target, goal_text), rest_rates))
+    return Chain(rest, retrieve(kb, rest, goal_text), rest_rates, tuple(parts))
 
 
 def _judged(target: Target, mapping: dict[str, ast.Expr], rates: set[str], levels: set[str], library) -> ast.Expr:
@@ -205,18 +214,19 @@ def _at_horizon(kb: KnowledgeBase, target: Target) -> bool:
 def _braked(target, chains, increments, at_rest, strength, friction, library) -> dict[str, ast.Expr] | None:
     """Each level -> where it stops when the rates of its chain are brought to rest one
     by one, the one the control drives first (the module's docstring)."""
-    error = ast.Call("-", (ast.Num(1.0), algebra.substitute(target.veracity, at_rest)))
-    decel = ast.Call(
-        "*",
-        (ast.Num(SHARE), _max(strength), ast.Call("max", (ast.Num(FLOOR), error))),
-    )
-    if not all(isinstance(g, ast.Num) for g in strength):
-        # a strength a shut gate with no known stop brings to 0 here: no braking, so
-        # the rest point runs off as far as the floor lets it (at rest, nowhere)
-        decel = ast.Call("max", (ast.Num(NO_BRAKE), decel))
+    errors = _errors(target, chains, at_rest, library)
     proportional = {v for path in chains.values() for v in path[:-1] if _proportional(increments[v], v, library)}
     mapping: dict[str, ast.Expr] = {}
     for level, path in chains.items():
+        steps = strength[path[-1]]
+        decel = ast.Call(
+            "*",
+            (ast.Num(SHARE), _max(steps), ast.Call("max", (ast.Num(FLOOR), errors[level]))),
+        )
+        if not all(isinstance(g, ast.Num) for g in steps):
+            # a strength a shut gate with no known stop brings to 0 here: no braking, so
+            # the rest point runs off as far as the floor lets it (at rest, nowhere)
+            decel = ast.Call("max", (ast.Num(NO_BRAKE), decel))
         state: dict[str, ast.Expr] = {v: ast.Var(v) for v in path}
         # one step as things are, then the rates brought to rest, the driven one first
         state.update({v: ast.Call("+", (ast.Var(v), increments[v])) for v in path[:-1]})
@@ -278,6 +288,52 @@ def _braked(target, chains, increments, at_rest, strength, friction, library) ->
             state.update(moved)
         mapping[level] = state[level]
     return mapping
+
+
+def _errors(target: Target, chains, at_rest, library: FunctionLibrary) -> dict[str, ast.Expr]:
+    """Each level -> the error signal 1 - V its chain brakes with, the rates at rest.
+    With one chain, the target's: §3.1's (1 - V) of the step the skill executes. With
+    several (a drone's two axes), each chain brakes with its own contribution to the
+    target, so that one axis's rest point never reads the other axis: where the
+    graded core is a sum whose every term reads the variables of at most one chain
+    (``1 - |a - x| / 4 - |b - y| / 4 - ...``), chain k's error is 1 minus the core
+    clipped to [0, 1] with the terms of the other chains left out (as if they were
+    done). Braking with the shared error, each axis's affordance read the other's
+    distance, and the learner added supports across the axes (north for east). A core
+    with a term that reads two chains keeps the shared error."""
+    split = _split(target, chains, library)
+    if split is None:
+        shared = ast.Call("-", (ast.Num(1.0), algebra.substitute(target.veracity, at_rest)))
+        return dict.fromkeys(chains, shared)
+    return {
+        level: ast.Call("-", (ast.Num(1.0), algebra.clip01(algebra.fold(algebra.substitute(own, at_rest)))))
+        for level, own in split.items()
+    }
+
+
+def _split(target: Target, chains, library: FunctionLibrary) -> dict[str, ast.Expr] | None:
+    """Each level -> its chain's own part of the target's graded core: the terms of the
+    core read as a sum (`algebra.terms`) that read that chain's variables, with those
+    that read no chain's (the constant): the core as if every other chain were done.
+    None for one chain, or when a term reads the variables of two."""
+    if len(chains) < 2:
+        return None
+    functions = {**library.forms, **{f.name: f for f in target.functions}}
+    parts = algebra.terms(target.core, functions)
+    if parts is None:
+        return None
+    members = {level: set(path) for level, path in chains.items()}
+    owners = [{level for level, names in members.items() if free_vars(t) & names} for _c, t in parts]
+    if any(len(o) > 1 for o in owners):
+        return None
+    return {
+        level: algebra.fold(
+            ast.Call(
+                "+", tuple(ast.Call("*", (ast.Num(c), t)) for (c, t), o in zip(parts, owners, strict=True) if level in o or not o)
+            )
+        )
+        for level in chains
+    }
 
 
 def _signed(time, upper, u0, increment, rate, start, r0) -> ast.Expr:
@@ -425,12 +481,13 @@ def _max(exprs: list[ast.Expr]) -> ast.Expr:
     return exprs[0] if len(exprs) == 1 else ast.Call("max", tuple(exprs))
 
 
-def _as_function(kb: KnowledgeBase, target: Target, core: ast.Expr):
+def _as_function(kb: KnowledgeBase, target: Target, core: ast.Expr, part: str = ""):
     """The rest-point core as a call of ``*T-rest`` over the variables it reads, so the
-    affordance names it (its definition is learned with the skill)."""
+    affordance names it (its definition is learned with the skill); one chain's own
+    part of it as ``*T-ATTR-rest``, ATTR its level's attribute."""
     params = tuple(sorted(free_vars(core)))
     taken = set(kb.functions) | {f.name for f in target.functions}
-    base = f"*{target.name}{'-not' if target.negated else ''}-rest"
+    base = f"*{target.name}{'-not' if target.negated else ''}{'-' + part if part else ''}-rest"
     name, n = base, 2
     while name in taken and kb.functions.get(name) != ast.Function(name, params, core):
         name, n = f"{base}-{n}", n + 1
