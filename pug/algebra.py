@@ -258,9 +258,7 @@ def terms(e: ast.Expr, functions: Mapping[str, ast.Function] | None = None) -> l
                 k = math.prod(float(a.value) for a in args if isinstance(a, ast.Num))
                 inner = [a for a in args if not isinstance(a, ast.Num)]
                 return walk(inner[0], c * k, depth) if inner else walk(ast.Num(k), c, depth)
-            case ast.Call(op="/", args=(a, *rest)) if rest and all(
-                isinstance(b, ast.Num) and b.value for b in rest
-            ):
+            case ast.Call(op="/", args=(a, *rest)) if rest and all(isinstance(b, ast.Num) and b.value for b in rest):
                 return walk(a, c / math.prod(float(b.value) for b in rest), depth)
             case ast.Call(op=op, args=args) if functions and op in functions and depth < _INLINE:
                 fn = functions[op]

@@ -329,7 +329,12 @@ def _split(target: Target, chains, library: FunctionLibrary) -> dict[str, ast.Ex
     return {
         level: algebra.fold(
             ast.Call(
-                "+", tuple(ast.Call("*", (ast.Num(c), t)) for (c, t), o in zip(parts, owners, strict=True) if level in o or not o)
+                "+",
+                tuple(
+                    ast.Call("*", (ast.Num(c), t))
+                    for (c, t), o in zip(parts, owners, strict=True)
+                    if level in o or not o
+                ),
             )
         )
         for level in chains
