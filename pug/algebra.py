@@ -84,6 +84,8 @@ def graded_core(e: ast.Expr, functions: Mapping[str, ast.Function] | None = None
     inside a function, ``(function *comfort (?c ?w) (max 0 (- 1 ...)))``, is still a clip."""
     functions = functions or {}
     match e:
+        case ast.Call(op="if", args=(_, _, _)):
+            return graded_core(as_cond(e), functions)
         case ast.Cond(clauses=cs):
             graded = [i for i, c in enumerate(cs) if not is_constant(c.value)]
             if len(graded) == 1:
@@ -103,6 +105,16 @@ def graded_core(e: ast.Expr, functions: Mapping[str, ast.Function] | None = None
             if inner != fn.body:
                 return substitute(inner, dict(zip(fn.params, args, strict=True)))
     return e
+
+
+def as_cond(e: ast.Expr) -> ast.Expr:
+    """``(if A x (if B y z))`` as the cond it means, ``(cond (A x) (B y) (t z))``: a user
+    may write a clipped veracity either way."""
+    clauses = []
+    while isinstance(e, ast.Call) and e.op == "if" and len(e.args) == 3:
+        clauses.append(ast.CondClause(e.args[0], e.args[1]))
+        e = e.args[2]
+    return ast.Cond((*clauses, ast.CondClause(ast.Sym("t"), e))) if clauses else e
 
 
 def _pieces_core(cs: tuple[ast.CondClause, ...], graded: list[int]) -> ast.Cond:
@@ -412,6 +424,10 @@ def _poly(e: ast.Expr, var: str, functions: Mapping[str, ast.Function], depth: i
                 if test:
                     return _poly(c.value, var, functions, depth)
             return None
+        case ast.Call(op="if", args=(test, then, other)) if var in free_vars(e):
+            # the same as a two-clause cond: decided once a control is put in
+            decided = _decided(test)
+            return None if decided is None else _poly(then if decided else other, var, functions, depth)
     if var in free_vars(e):
         return None
     value = _evaluated(e)

@@ -60,6 +60,11 @@ NEVER_SET: dict[str, list[tuple[str, str]]] = {
     "owner": [("F1", "speed")],  # the fan in the room the guest is not in
     "twin-feed": [("P1", "drive")],  # its power is off
     "transfer": [("P2", "speed")],  # the pump the wrong way
+    "circuit": [("P1", "flow")],  # the pump on the other ^circuit
+    "mobile": [("B1", "tap"), ("B2", "tap")],  # filling either of the first two unbalances it
+    "hutch": [("L2", "watts")],  # the lamp over the other hutch
+    "cascade": [("T4", "sluice"), ("T5", "sluice")],  # T4 feeds T3 but is dry; T5 feeds T1
+    "modes": [("D1", "fan")],  # its ^mode is off
 }
 
 
@@ -79,6 +84,7 @@ STOPS: dict[str, tuple[str, str, str, str, float]] = {
     "barrow": ("B1", "x", "T1", "x", 0.03),
     "ladle": ("L1", "depth", "M1", "depth", 0.03),
     "boom": ("K1", "heading", "Z1", "heading", 0.6),
+    "sled": ("S1", "x", "H1", "x", 0.05),
 }
 
 # chains that reach the goal but not without passing the mark (docs/learning.md §7)

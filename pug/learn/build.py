@@ -92,9 +92,10 @@ def build(
     # that must be on, not any supply)
     for c in conditions:
         used |= set(pattern_vars(condition_pattern(c)))
+    joins = _shared(keep)
     affordance = ast.Concept(
         head=ast.Pattern(concept, (ast.Slot("id", id_value),)),
-        elements=tuple(_pruned(p, used, keep) for p in keep),
+        elements=tuple(_pruned(p, used | joins, keep) for p in keep),
         conditions=conditions,
         binds=binds,
         veracity=veracity,
@@ -104,7 +105,7 @@ def build(
     ids = {element_id(p) for p in keep}
     new = ast.Skill(
         head=ast.Head(skill, head_args),
-        elements=tuple(_skeleton(p, ids) for p in keep),
+        elements=tuple(_skeleton(p, ids | joins) for p in keep),
         # a drift alternative the learning state lacked is absent where the skill applies:
         # its affordance sums no term for it (a skill matches existentially otherwise)
         conditions=(
@@ -206,6 +207,17 @@ def _links_within(p: ast.Pattern, ids: set[str | None]) -> bool:
     """Whether every variable of a negated pattern is an id of the skill's elements
     (a free one would match anything and rule the skill out where it applies)."""
     return all(s.value.name in ids for s in p.slots if isinstance(s.value, ast.Var))
+
+
+def _shared(keep: list[ast.Pattern]) -> set[str]:
+    """Variables in the slots of two or more elements: a join on a value they share
+    rather than an id (a pump and the tanks on its ^circuit), kept like a link."""
+    seen: set[str] = set()
+    shared: set[str] = set()
+    for p in keep:
+        for name in {s.value.name for s in p.slots if s.attr != "id" and isinstance(s.value, ast.Var)}:
+            (shared if name in seen else seen).add(name)
+    return shared
 
 
 def _pruned(p: ast.Pattern, used: set[str], keep: list[ast.Pattern]) -> ast.Pattern:

@@ -54,7 +54,7 @@ def analyse_target(kb: KnowledgeBase, goal: Goal) -> Target:
     if not head_ids:
         raise LearningFailure(f"{goal.text()}: concept '{concept.name}' has no ^id variables in its head")
     taken = set()  # T's binds are inlined into its functions, so only element variables stay
-    for p in (concept.head, *concept.elements):
+    for p in (concept.head, *own_elements(kb, concept)):
         taken |= set(scope.pattern_vars(p))
     if concept.veracity is None and goal.negated and concept.conditions:
         return _negated_conjunction(kb, goal, concept, head_ids, taken)
@@ -66,7 +66,7 @@ def analyse_target(kb: KnowledgeBase, goal: Goal) -> Target:
             graded = algebra.inline_binds(gated, concept.binds)
         graded = open_floors(graded, kb.functions)
     core, veracity, functions = _as_functions(kb, concept.name, graded, algebra.clip01(full))
-    elements = concept.elements
+    elements = own_elements(kb, concept)
     if not goal.negated and concept.conditions:
         # the control step S x M x (1 - V) reads the *belief's* V, the least of the own
         # :veracity and the conditions' (docs/semantics.md, "A target's :conditions")
@@ -79,10 +79,18 @@ def analyse_target(kb: KnowledgeBase, goal: Goal) -> Target:
     if goal.negated:
         core = ast.Call("-", (ast.Num(1.0), core))
         veracity = ast.Call("-", (ast.Num(1.0), veracity))
-    reads = reads_of(core, concept.elements)
+    reads = reads_of(core, own_elements(kb, concept))
     if not reads:
         raise LearningFailure(f"{goal.text()}: the veracity of '{concept.name}' reads no attribute of its elements")
     return _target(concept, goal.negated, head_ids, core, veracity, elements, reads, taken, functions)
+
+
+def own_elements(kb: KnowledgeBase, concept: ast.Concept) -> tuple[ast.Pattern, ...]:
+    """The concept's :elements and the percept patterns among its :conditions (an entity
+    type's, not a belief's: docs/language.md lets a condition match a percept, as
+    Table 1 (d)'s motive does), which bind the attributes they read the same way."""
+    percepts = tuple(c for c in concept.conditions if isinstance(c, ast.Pattern) and c.type not in kb.concepts)
+    return (*concept.elements, *percepts)
 
 
 def _target(concept, negated, head_ids, core, veracity, elements, reads, taken, functions) -> Target:
@@ -110,7 +118,7 @@ def _negated_conjunction(kb: KnowledgeBase, goal: Goal, concept: ast.Concept, he
     is progress (an alarm disarmed by degrees beside a sensor that is simply live,
     whose least would be flat at 1); the sum is 0 or less, so the core rises on
     entering the graded region."""
-    items = [(p.type, {s.attr: s.value for s in p.slots}) for p in concept.elements]
+    items = [(p.type, {s.attr: s.value for s in p.slots}) for p in own_elements(kb, concept)]
     cores, functions = _conditions_veracity(kb, concept.conditions, {}, items, taken, (), graded=True)
     vs, more = _conditions_veracity(kb, concept.conditions, {}, [(t, dict(sl)) for t, sl in items], set(taken), ())
     if not cores:
