@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from pug import scope
 from pug.beliefs import BeliefState, Inference
 from pug.events import PERCEIVE, PLAN, SIMULATION, Bus
 from pug.memory import KnowledgeBase
@@ -53,9 +54,12 @@ class CycleRecord:
     the controls it sent. Texts are built on first access, so a run that never reads
     them pays nothing."""
 
-    __slots__ = ("cycle", "state", "_intentions", "controls", "done", "reason")
+    __slots__ = ("cycle", "state", "_intentions", "controls", "done", "reason", "_inference")
 
-    def __init__(self, cycle: int, state: BeliefState, intentions, controls, *, done=False, reason=None) -> None:
+    def __init__(
+        self, cycle: int, state: BeliefState, intentions, controls, *, done=False, reason=None, inference=None
+    ) -> None:
+        self._inference = inference  # the Inference of the cycle, to complete `state` on demand
         self.cycle = cycle
         self.state = state  # the BeliefState the cycle planned from (percepts included)
         self._intentions = intentions
@@ -65,7 +69,10 @@ class CycleRecord:
 
     @property
     def beliefs(self) -> dict[str, float]:
-        """Belief text -> veracity, in inference order."""
+        """Belief text -> veracity, in inference order: every concept's, also those the
+        cycle itself did not need (Agent._demand)."""
+        if self._inference is not None:
+            self._inference.complete(self.state)
         return {b.text(): b.veracity for b in self.state.all()}
 
     @property
@@ -126,6 +133,7 @@ class Agent:
     def _compile(self) -> None:
         simulated = self.motion.simulator.states_simulated if hasattr(self, "motion") else 0
         self.inference = Inference(self.kb, previous=getattr(self, "inference", None))
+        self._demands: dict[Goal | None, frozenset[str] | None] = {}  # detour -> what a cycle reads
         self.processor = StateProcessor(self.kb, self.inference)
         self.task = TaskPlanner(
             self.processor,
@@ -141,6 +149,40 @@ class Agent:
         self.version = self.kb.version
         if self.bus.wants(PLAN):
             self._watch_simulation()
+
+    def _demand(self) -> frozenset[str] | None:
+        """The concepts a cycle reads (None: every concept). A trace's cycle record
+        lists every belief, so then all of them; otherwise the goals, the motives'
+        heads and conditions, the processes' conditions and a detour under way, closed
+        over what the task planner can reach from them: each concept's conditions
+        (subgoals, maintenance subgoals), and the conditions and targets of the skills
+        serving any of these, of either sign. Readers that may look at any concept —
+        the learner, the detour's choice, a record's `beliefs` — complete the state
+        first (`Inference.complete`); tests/test_demand.py holds the values read equal
+        to full inference's."""
+        if self.bus.wants("cycle"):
+            return None
+        detour = self.motion.detour
+        if detour in self._demands:
+            return self._demands[detour]
+        kb = self.kb
+        roots = {g.predicate for g in self.goals} | {m.head.type for m in kb.motives}
+        roots |= {scope.condition_pattern(c).type for m in kb.motives for c in m.conditions}
+        roots |= {scope.condition_pattern(c).type for p in kb.processes.values() for c in p.conditions}
+        if detour is not None:
+            roots.add(detour.predicate)
+        read: set[str] = set()
+        todo = [n for n in roots if n in kb.concepts]
+        while todo:
+            name = todo.pop()
+            if name in read:
+                continue
+            read.add(name)
+            todo.extend(self.inference.by_name[name].depends)
+            for skill in (*kb.skills_for(name, False), *kb.skills_for(name, True)):
+                todo.extend(t for c in skill.conditions if (t := scope.condition_pattern(c).type) in kb.concepts)
+        out = self._demands[detour] = None if read >= set(kb.concepts) else frozenset(read)
+        return out
 
     def _watch_simulation(self) -> None:
         """Record every candidate the motion planner simulates: each one passes through
@@ -168,7 +210,7 @@ class Agent:
         self.bus.emit("retrieval-failure", cycle=self.cycle, goal=goal.text(), where=where)
 
     def _learn(self, goal: Goal, state: BeliefState, exclude: frozenset, where: str) -> bool:
-        return self.learner.learn(goal, state, exclude, where, self.cycle)
+        return self.learner.learn(goal, self.inference.complete(state), exclude, where, self.cycle)
 
     # ------------------------------------------------------------ the cycle
     def run(self) -> RunResult:
@@ -192,7 +234,7 @@ class Agent:
             self._emit_header()
         self.bus.emit(PERCEIVE, cycle=cycle)
         percepts = self.world.perceive()
-        state = self.inference.infer(percepts)
+        state = self.inference.infer(percepts, self._demand())
         if self._achieved(state):
             self._intention_events(r.previous, [], [], state)
             self._emit_cycle(state, {}, [], ended=True)
@@ -238,7 +280,7 @@ class Agent:
             if event.kind == "collision":
                 r.collisions += 1
                 self.bus.emit("collision", cycle=self.cycle, entities=list(event.entities))
-        return CycleRecord(self.cycle, state, intentions, controls)
+        return CycleRecord(self.cycle, state, intentions, controls, inference=self.inference)
 
     def _progress(self, intentions: list[Intention], state: BeliefState) -> float:
         """The goals' and the running intentions' targets' veracities, summed (the stop
@@ -299,7 +341,7 @@ class Agent:
             fuel=result.fuel,
             learned={"skills": result.learned_skills, "concepts": result.learned_concepts},
         )
-        return CycleRecord(self.cycle, state, intentions, controls, done=True, reason=reason)
+        return CycleRecord(self.cycle, state, intentions, controls, done=True, reason=reason, inference=self.inference)
 
     def _achieved(self, state: BeliefState) -> bool:
         return all(g.veracity(state) >= self.threshold for g in self.goals)
@@ -314,7 +356,7 @@ class Agent:
                 intentions = self.motion.plan(trees, state)
             if self.task.learned or self.kb.version != self.version:
                 self._compile()
-                state = self.inference.infer(percepts)
+                state = self.inference.infer(percepts, self._demand())
                 continue
             return intentions, trees, state
         trees = self.task.plan(self.goals, state, self.threshold)
@@ -380,12 +422,12 @@ class Agent:
         base = list(dict.fromkeys(base))
         if not judged:
             mode = "unsimulated"  # no belief a motive could value below zero
-        elif judged[0][0] != base and planned == judged[0][0]:
-            mode = "kept"  # the plan committed by an earlier search, re-simulated and still safe
+        elif self.motion.searched_now:
+            mode = "search"  # even when it picked the plan already in force
         elif planned == base and any(c == base and not t.negatives for c, t, _v in judged):
             mode = "task plan"  # the task plan's own intentions are predicted safe
         else:
-            mode = "search"
+            mode = "kept"  # the plan committed by an earlier search, re-simulated and still safe
         candidates = []
         for cand, trajectory, value in judged:
             candidates.append(

@@ -352,6 +352,9 @@ class Inference:
         self.concepts = [CConcept(c, self.library, names) for c in concept_order(kb)]
         self.by_name = {c.name: c for c in self.concepts}
         self.motives = [CMotive(m, self.library, names) for m in kb.motives]
+        self._valuing: dict[str, set[str]] = {}  # concept -> what its motives' conditions read
+        for m in self.motives:
+            self._valuing.setdefault(m.head.type, set()).update(c.pattern.type for c in m.conditions)
         # attributes the agent's own controls and processes change: read at run time;
         # every other attribute is part of the layout (checked, and folded into the code)
         self.dynamic = frozenset(kb.control_attrs()) | {
@@ -414,6 +417,23 @@ class Inference:
                 raise GeneratedCodeError("specialised code rejects the layout it was built for")
         return BeliefState(percepts, beliefs, layer)
 
+    def complete(self, state: BeliefState) -> BeliefState:
+        """Fill in, in place, the concepts a demand-driven inference (`infer(P, only)`)
+        left out of `state`, for a reader that may look at any concept (the learner,
+        the detour's choice, a record's beliefs). The tables already there are kept as
+        they are (each was inferred from the same percepts and inputs, so the full
+        layer's would be equal); the order becomes the full inference's."""
+        layer = state.layer
+        if layer is None or layer.only is None:
+            return state
+        full = self.infer(state.percepts)
+        beliefs = state.beliefs
+        ordered = {name: beliefs.get(name, table) for name, table in full.beliefs.items()}
+        ordered.update((name, table) for name, table in beliefs.items() if name not in ordered)
+        beliefs.clear()
+        beliefs.update(ordered)
+        return state
+
     @property
     def last_layer(self) -> Layer | None:
         return self._last.get(None)
@@ -462,6 +482,7 @@ class Inference:
                 control_attrs=self._controls,
             )
             layer.owner = self
+            layer.only = only
             self.layers_built += 1
             if len(self._layers) >= LAYERS_KEPT:
                 self._layers.pop(next(iter(self._layers)))
@@ -506,7 +527,10 @@ class Inference:
 
     # ------------------------------------------------------------ reference
     def infer_reference(self, percepts: Percepts, only: set[str] | None = None) -> BeliefState:
-        """The generic matcher: each concept in order, then each motive."""
+        """The generic matcher: each concept in order, then each motive (with `only`,
+        just those concepts and what they need, as `infer`)."""
+        if only is not None:
+            only = self.needed_for(set(only))
         state = BeliefState(percepts)
         for concept in self.concepts:
             if only is None or concept.name in only:
@@ -516,7 +540,9 @@ class Inference:
         return state
 
     def needed_for(self, names: set[str]) -> set[str]:
-        """The concepts that `names` depend on, transitively, with themselves."""
+        """The concepts that `names` depend on, transitively, with themselves: each
+        concept's conditions, and the conditions of the motives valuing it (its
+        utility reads them)."""
         out: set[str] = set()
         todo = [n for n in names if n in self.by_name]
         while todo:
@@ -525,4 +551,5 @@ class Inference:
                 continue
             out.add(n)
             todo.extend(d for d in self.by_name[n].depends if d in self.by_name)
+            todo.extend(d for d in self._valuing.get(n, ()) if d in self.by_name)
         return out

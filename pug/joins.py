@@ -622,7 +622,17 @@ class Layer:
     `infer(P)` -> predicate -> id -> Belief (utilities set), `predict(P, B)` ->
     (id, attr) -> summed increment; each returns None when P has another layout."""
 
-    __slots__ = ("infer", "predict", "advance", "infer_source", "predict_source", "percepts", "dynamic", "owner")
+    __slots__ = (
+        "infer",
+        "predict",
+        "advance",
+        "infer_source",
+        "predict_source",
+        "percepts",
+        "dynamic",
+        "owner",
+        "only",
+    )
 
     def __init__(
         self,
@@ -647,6 +657,7 @@ class Layer:
         self.percepts = percepts
         self.dynamic = dynamic
         self.owner: object = None  # the Inference that built it
+        self.only: frozenset[str] | None = None  # the closed subset it infers (None: all)
         # beliefs: every concept in dependency order (each one call of its compiled
         # code), then the motives' utilities
         jc = LayerCompiler(library, names, percepts, dynamic)

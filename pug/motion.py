@@ -162,6 +162,11 @@ class MotionPlanner:
         (learning recompiles them, and a detour's own skills are learned as it starts)."""
         self.detour, self.tried = previous.detour, previous.tried
 
+    @property
+    def searched_now(self) -> bool:
+        """Whether the last `plan` call searched (the trace's plan mode)."""
+        return self._searched == self._planned
+
     def value(self, trajectory: Trajectory, goals: list[Goal]) -> float:
         final = trajectory.states[-1] if trajectory.states else None
         progress = sum(g.veracity(final) for g in goals) if final is not None else 0.0
@@ -278,6 +283,7 @@ class MotionPlanner:
         threshold, above 0) of a concept with neither value nor role, whose first
         participant is the goals' first (the agent the goal is about)."""
         kb = self.processor.kb
+        self.processor.inference.complete(state)  # the cycle inferred only what it reads
         roles = {m.head.type for m in kb.motives} | {g.predicate for g in goals}
         for form in (*kb.concepts.values(), *kb.skills.values()):
             roles.update(_condition_type(c) for c in form.conditions)

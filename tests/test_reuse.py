@@ -214,7 +214,7 @@ def test_a_reused_task_tree_equals_a_fresh_expansion_every_cycle(scenario, kbs):
     failures, fresh_failures = [], []
     agent.task.on_failure = lambda goal, where: failures.append((goal, where))
     while agent.result is None:
-        state = agent.inference.infer(agent.world.perceive())
+        state = agent.inference.infer(agent.world.perceive(), agent._demand())  # as the cycle infers
         fresh = TaskPlanner(
             agent.processor, on_failure=lambda g, w: fresh_failures.append((g, w)), threshold=agent.threshold
         )

@@ -210,7 +210,7 @@ BAD = """\
   :world rover2d
   :entities ((robot ^id R1 ^x 2.0 ^y 5.0 ^heading 0.0 ^radius 0.15 ^fuel 50.0)
              (object ^id O1 ^type target ^x 5.0 ^y 5.0 ^radius 0.4))
-  :goals ((robot-at ^id (R1 O1))))
+  :goals ((robot-at ^id (R1 O1)) (ratio ^id (R1 O1))))
 """
 
 
