@@ -362,7 +362,7 @@ class Inference:
         }
         self._controls = frozenset(kb.control_attrs())
         self._layers: dict[tuple, Layer] = {}
-        self._last: dict[frozenset[str] | None, Layer] = {}  # the last layer used, per subset
+        self._last: dict[tuple, Layer] = {}  # the last layer used, per (subset, restriction)
         self._closures: dict[frozenset[str], frozenset[str]] = {}
         self._utilities: dict = {}  # motive -> compiled utility function, shared by layers
         self._codes: dict[tuple, dict] = {}  # layout -> concept name -> its ConceptCode
@@ -392,26 +392,29 @@ class Inference:
                 scope.condition_pattern(c).type in added for c in old.concepts[n].conditions
             )
 
-        for (only, layout), layer in previous._layers.items():
+        for (only, restrict, layout), layer in previous._layers.items():
             if only is None or layout[0] != self.dynamic:
                 continue
             if all(same(n) for n in only):
                 layer.owner = self
-                self._layers[(only, layout)] = layer
+                self._layers[(only, restrict, layout)] = layer
         for layout, codes in previous._codes.items():  # each concept's code, likewise
             if layout[0] == self.dynamic:
-                self._codes[layout] = {n: code for n, code in codes.items() if same(n)}
+                self._codes[layout] = {k: code for k, code in codes.items() if same(code.concept.name)}
 
     # ------------------------------------------------------------ specialised
-    def infer(self, percepts: Percepts, only: frozenset[str] | None = None) -> BeliefState:
+    def infer(self, percepts: Percepts, only: frozenset[str] | None = None, restrict=None) -> BeliefState:
         """Beliefs from percepts; with `only`, just those concepts and what they need
-        (mental simulation infers only what its judgement reads)."""
+        (mental simulation infers only what its judgement reads); with `restrict`
+        (a frozenset of (concept, frozenset of ^id values), concepts of `only`),
+        those concepts only at those ^id values (a simulated intention reads its
+        conditions at its own ids; nothing else may read them)."""
         if only is not None:
             only = self._closed(only)
-        layer = self._last.get(only)
+        layer = self._last.get((only, restrict))
         beliefs = self._run(layer, percepts) if layer is not None else None
         if beliefs is None:
-            layer = self.layer_for(percepts, only)
+            layer = self.layer_for(percepts, only, restrict)
             beliefs = self._run(layer, percepts)
             if beliefs is None:
                 raise GeneratedCodeError("specialised code rejects the layout it was built for")
@@ -428,7 +431,8 @@ class Inference:
             return state
         full = self.infer(state.percepts)
         beliefs = state.beliefs
-        ordered = {name: beliefs.get(name, table) for name, table in full.beliefs.items()}
+        partial = {name for name, _ids in layer.restrict or ()}
+        ordered = {name: table if name in partial else beliefs.get(name, table) for name, table in full.beliefs.items()}
         ordered.update((name, table) for name, table in beliefs.items() if name not in ordered)
         beliefs.clear()
         beliefs.update(ordered)
@@ -436,7 +440,7 @@ class Inference:
 
     @property
     def last_layer(self) -> Layer | None:
-        return self._last.get(None)
+        return self._last.get((None, None))
 
     def _closed(self, only: frozenset[str]) -> frozenset[str]:
         closed = self._closures.get(only)
@@ -453,20 +457,21 @@ class Inference:
             self.infer_reference(percepts)
             raise GeneratedCodeError(f"specialised inference failed where the reference did not: {exc!r}") from exc
 
-    def layer_for(self, percepts: Percepts, only: frozenset[str] | None = None) -> Layer:
+    def layer_for(self, percepts: Percepts, only: frozenset[str] | None = None, restrict=None) -> Layer:
         """The specialised code for this layout of percepts (and, with `only`, this
-        closed set of concepts), built when first needed."""
-        key = (only, self._layout_key(percepts))
+        closed set of concepts; with `restrict`, some of them at some ids), built when
+        first needed."""
+        key = (only, restrict, self._layout_key(percepts))
         layer = self._layers.get(key)
         if layer is None:
             last = next(iter(self._last.values()), None)
             if last is not None:
                 self._promote(last.percepts, percepts)
-                key = (only, self._layout_key(percepts))
+                key = (only, restrict, self._layout_key(percepts))
             concepts = [c.concept for c in self.concepts if only is None or c.name in only]
             motives = [m for m in self.kb.motives if only is None or m.head.type in only]
             # a subset shares the full layer's process code for this layout
-            full = self._layers.get((None, key[1])) if only is not None else None
+            full = self._layers.get((None, None, key[2])) if only is not None else None
             layer = Layer(
                 concepts,
                 motives,
@@ -478,16 +483,18 @@ class Inference:
                 utilities=self._utilities,
                 processes=list(self.kb.processes.values()),
                 predict=full,
-                codes=self._codes_for(key[1]),
+                codes=self._codes_for(key[2]),
                 control_attrs=self._controls,
+                restrict=dict(restrict) if restrict else None,
             )
             layer.owner = self
             layer.only = only
+            layer.restrict = restrict
             self.layers_built += 1
             if len(self._layers) >= LAYERS_KEPT:
                 self._layers.pop(next(iter(self._layers)))
             self._layers[key] = layer
-        self._last[only] = layer
+        self._last[(only, restrict)] = layer
         return layer
 
     def _codes_for(self, layout: tuple) -> dict:

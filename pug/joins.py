@@ -338,6 +338,8 @@ class LayerCompiler(JoinCompiler):
         self.mentioned: dict[str, set[str]] = {}  # type -> attributes element patterns name
         self.reads: dict[tuple, str] = {}  # (type, row, attr) -> local holding it
         self.tables: dict[str, str] = {}
+        self.allowed: frozenset | None = None  # the only ^id values to emit blocks for
+        self.head_id: ast.Value | None = None  # the ^id of the structure those are of
 
     # ------------------------------------------------------------ values known now
     def lit(self, value: object) -> str:
@@ -463,7 +465,8 @@ class LayerCompiler(JoinCompiler):
 
         def walk(k: int, names: dict, static: dict, chosen: tuple) -> None:
             if k == len(patterns):
-                out.append(chosen)
+                if self.allowed is None or _static_id(self.head_id, static, self.allowed):
+                    out.append(chosen)
                 return
             p = patterns[k]
             for j in range(len(self.percepts.get(p.type, ()))):
@@ -578,6 +581,24 @@ def _first_write(line: str) -> str:
     return line.replace(_KEEP_BETTER, "", 1) if line.lstrip().startswith(_KEEP_BETTER) else line
 
 
+def _static_id(value: ast.Value | None, static: dict, allowed: frozenset) -> bool:
+    """Whether a block whose ^id is `value` may yield an allowed ^id: its value from
+    what the combination fixes now is allowed, or it is not fixed now."""
+    if isinstance(value, ast.Var):
+        return value.name not in static or static[value.name] in allowed
+    if isinstance(value, ast.Tuple):
+        items = []
+        for item in value.items:
+            if isinstance(item, ast.Var):
+                if item.name not in static:
+                    return True
+                items.append(static[item.name])
+            else:
+                items.append(_constant(item))
+        return tuple(items) in allowed
+    return value is None or _constant(value) in allowed
+
+
 class ConceptCode:
     """One concept compiled over one layout: `fn(P, T, D0 .., x0 ..)` adds its beliefs
     to table T, reading its conditions' tables D0 .. (`deps`, None when absent) and the
@@ -588,9 +609,12 @@ class ConceptCode:
 
     __slots__ = ("concept", "fn", "source", "deps", "reads", "mentioned")
 
-    def __init__(self, concept: ast.Concept, library, names: set[str], percepts, dynamic, belief_cls) -> None:
+    def __init__(self, concept: ast.Concept, library, names: set[str], percepts, dynamic, belief_cls, ids=None) -> None:
+        """`ids`: only the blocks that can yield these ^id values (mental simulation
+        reads some concepts at a few ids only); None: all of them."""
         self.concept = concept
         cc = LayerCompiler(library, names, percepts, dynamic)
+        cc.allowed, cc.head_id = ids, concept.head.get("id")
         deps = []
         for c in concept.conditions:
             t = scope_type(c)
@@ -632,6 +656,7 @@ class Layer:
         "dynamic",
         "owner",
         "only",
+        "restrict",
     )
 
     def __init__(
@@ -649,8 +674,10 @@ class Layer:
         predict=None,
         codes: dict | None = None,
         control_attrs: frozenset = frozenset(),
+        restrict: dict | None = None,
     ) -> None:
-        """`utilities`: motive -> its compiled function (compile_motive), shared by the
+        """`restrict`: concept name -> the only ^id values to infer it at (None: all);
+        `utilities`: motive -> its compiled function (compile_motive), shared by the
         layers of one kb; `predict`: another layer's process code for this layout, or
         None to compile `processes` here; `codes`: concept name -> its ConceptCode for
         this layout, shared by the layers of one layout (filled here as needed)."""
@@ -658,16 +685,21 @@ class Layer:
         self.dynamic = dynamic
         self.owner: object = None  # the Inference that built it
         self.only: frozenset[str] | None = None  # the closed subset it infers (None: all)
+        self.restrict = restrict  # concepts inferred at some ^id values only
         # beliefs: every concept in dependency order (each one call of its compiled
         # code), then the motives' utilities
         jc = LayerCompiler(library, names, percepts, dynamic)
         jc.tables = {c.name: f"T{k}" for k, c in enumerate(concepts)}
         opening = [f"{t} = {{}}" for t in jc.tables.values()]
         codes = {} if codes is None else codes
+        mine: dict[str, ConceptCode] = {}  # this layer's code for each of its concepts
         for concept in concepts:
-            code = codes.get(concept.name)
+            ids = restrict.get(concept.name) if restrict else None
+            key = concept.name if ids is None else (concept.name, ids)
+            code = codes.get(key)
             if code is None or code.concept is not concept:
-                code = codes[concept.name] = ConceptCode(concept, library, names, percepts, dynamic, belief_cls)
+                code = codes[key] = ConceptCode(concept, library, names, percepts, dynamic, belief_cls, ids)
+            mine[concept.name] = code
             for t, attrs in code.mentioned.items():
                 jc.mentioned.setdefault(t, set()).update(attrs)
             if code.fn is None:
@@ -679,7 +711,7 @@ class Layer:
         closing = ["B = {" + ", ".join(f"{jc.const(n)}: {t}" for n, t in jc.tables.items()) + "}"]
         for k, motive in enumerate(motives):
             table = jc.tables.get(motive.head.type)
-            if table is None or codes[motive.head.type].fn is None:  # no beliefs to value
+            if table is None or mine[motive.head.type].fn is None:  # no beliefs to value
                 continue
             fn = f"_m{k}"
             if motive not in utilities:

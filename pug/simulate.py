@@ -57,24 +57,43 @@ class Simulator:
         self.reused = 0  # rollouts that reused the last one, shifted by a step
         self.composed = 0  # steps not done by the layout's advance code (its layout had none)
 
-    def needs(self, intentions: Sequence[Intention], goals: Sequence[Goal] = ()) -> frozenset[str]:
-        """The concepts a rollout of these intentions reads: the motives' and processes'
-        (above), the goals', and each intention's conditions and target."""
+    def needs(self, intentions: Sequence[Intention], goals: Sequence[Goal] = ()) -> tuple[frozenset[str], frozenset]:
+        """What a rollout of these intentions reads: the concepts — the motives' and
+        processes' (above), the goals', and each intention's conditions and target —
+        and, for a condition concept nothing else reads (not a goal, target, motive's
+        or process's concept, nor a condition of a concept inferred), the ^id values
+        the intentions test it at: (concept, ids) pairs, inferred at those ids only
+        (`Inference.infer`'s `restrict`). A condition some intention tests other than
+        by a look-up on its own ids is inferred whole."""
         key = (tuple(intentions), tuple(goals))
         out = self._needs.get(key)
         if out is None:
+            concepts = self.processor.kb.concepts
             names = set(self._always) | {g.predicate for g in goals}
+            read = set(names)  # read other than by an intention's look-up
+            at: dict[str, set] = {}
             for i in intentions:
-                skill = self.processor.skills[i.skill].skill
-                names |= {_type(c) for c in skill.conditions} | {i.target.predicate}
-            out = self._needs[key] = frozenset(n for n in names if n in self.processor.kb.concepts)
+                cskill = self.processor.skills[i.skill]
+                conditions = {_type(c) for c in cskill.skill.conditions}
+                names |= conditions | {i.target.predicate}
+                read.add(i.target.predicate)
+                plan = cskill.lookups(i)
+                if plan is None:
+                    read |= conditions
+                    continue
+                for predicate, ident, _negated in plan:
+                    at.setdefault(predicate, set()).add(ident)
+            names = frozenset(n for n in names if n in concepts)
+            inference = self.inference
+            for n in inference.needed_for(set(names)):
+                read |= inference.needed_for({n}) - {n}  # its conditions' concepts, theirs...
+            restrict = frozenset((n, frozenset(ids)) for n, ids in at.items() if n in concepts and n not in read)
+            out = self._needs[key] = (names, restrict or None)
         return out
 
-    def step(
-        self, state: BeliefState, intentions: Sequence[Intention], needs: frozenset[str] | None = None
-    ) -> BeliefState:
+    def step(self, state: BeliefState, intentions: Sequence[Intention], needs: tuple | None = None) -> BeliefState:
         """The predicted next belief state under these intentions (with `needs`, only
-        those concepts are inferred)."""
+        what `needs()` says is inferred)."""
         active = [i for i in intentions if self.processor.skills[i.skill].affordance(i, state) > 0.0]
         controls = self.processor.controls(active, state)
         self.states_simulated += 1
@@ -83,11 +102,14 @@ class Simulator:
             # the layout's own code does all three steps below at once
             nxt = layer.advance(state.percepts, state.beliefs, controls)
             if nxt is not None:
-                return self.inference.infer(nxt, needs)
+                return self._infer(nxt, needs)
         self.composed += 1
         percepts = with_controls(state.percepts, controls, self.control_attrs)
         increments = self.processor.predict(BeliefState(percepts, state.beliefs, state.layer))
-        return self.inference.infer(apply_increments(percepts, increments), needs)
+        return self._infer(apply_increments(percepts, increments), needs)
+
+    def _infer(self, percepts, needs: tuple | None) -> BeliefState:
+        return self.inference.infer(percepts) if needs is None else self.inference.infer(percepts, *needs)
 
     def rollout(
         self,

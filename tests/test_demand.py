@@ -78,3 +78,28 @@ def test_a_run_inferring_on_demand_is_the_run_inferring_everything(family, seed)
     assert full.result is not None and lazy.result == full.result
     assert [str(f) for f in lazy.kb.learned] == [str(f) for f in full.kb.learned]
     assert partial > 0  # the cycle did leave concepts out
+
+
+IDS = [(f"R{r}", f"O{o}") for r in range(2) for o in range(5)]
+
+
+@settings(max_examples=40, deadline=None)
+@given(s=scene, wanted=st.sets(st.sampled_from(CONCEPTS), min_size=1, max_size=4), data=st.data())
+def test_a_concept_restricted_to_some_ids_infers_them_as_full_inference_does(s, wanted, data):
+    """Mental simulation infers a condition only nothing else reads at the ids its
+    intentions test: those beliefs are the full inference's, and no others."""
+    inference = Inference(KB)
+    p = percepts(*s)
+    closed = inference.needed_for(set(wanted))
+    read = {d for n in closed for d in inference.needed_for({n}) - {n}}  # what others read
+    restricted = data.draw(st.sets(st.sampled_from(sorted(closed - read)), max_size=2))
+    restrict = frozenset((n, frozenset(data.draw(st.sets(st.sampled_from(IDS), max_size=3)))) for n in restricted)
+    state = inference.infer(p, frozenset(wanted), restrict or None)
+    reference = inference.infer_reference(p)
+    ids = dict(restrict)
+    for name in closed:
+        want = [b for b in reference.beliefs[name].values() if name not in ids or b.id in ids[name]]
+        assert [(b.key, b.veracity, b.utility, b.slots) for b in state.beliefs[name].values()] == [
+            (b.key, b.veracity, b.utility, b.slots) for b in want
+        ]
+    assert beliefs(inference.complete(state)) == beliefs(reference)  # completing undoes it

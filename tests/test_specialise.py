@@ -203,7 +203,7 @@ def test_a_grown_kb_keeps_the_code_of_unchanged_subsets_and_it_still_agrees(s):
 
 def _concept_functions(inference, only=None) -> dict:
     """Concept name -> the compiled function the last layer for `only` calls for it."""
-    layer = inference._last[None if only is None else inference._closed(only)]
+    layer = inference._last[(None if only is None else inference._closed(only), None)]
     codes = inference._codes[inference._layout_key(layer.percepts)]
     return {n: c.fn for n, c in codes.items() if c.fn is not None}
 
