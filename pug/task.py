@@ -167,9 +167,9 @@ class TaskPlanner:
                 by_intention = dict(zip(candidates, affordances, strict=True))
                 for opt in nodes:
                     opt.affordance = by_intention[opt.intention]
-            elif kind == "retrieve":  # ("retrieve", goal, used, candidates)
-                _, goal, used, candidates = check
-                if self.retrieve(goal, state, used) != candidates:
+            elif kind == "retrieve":  # ("retrieve", goal, used, own, candidates)
+                _, goal, used, own, candidates = check
+                if self.retrieve(goal, state, used, own) != candidates:
                     return False
             elif kind == "parts":  # ("parts", goal, threshold, outcome)
                 _, goal, threshold, outcome = check
@@ -211,8 +211,19 @@ class TaskPlanner:
         return own is None, own is not None and own >= threshold, tuple(conditions)
 
     def expand(
-        self, goal: Goal, state: BeliefState, threshold: float, depth: int, used: frozenset, path: tuple, where: str
+        self,
+        goal: Goal,
+        state: BeliefState,
+        threshold: float,
+        depth: int,
+        used: frozenset,
+        path: tuple,
+        where: str,
+        own: frozenset = frozenset(),
     ) -> GoalNode:
+        """The AND node of a goal. `own`: (control, sign) pairs of the waiting intention
+        whose affordance `goal` is; a skill pulling only those may serve it although
+        they are in `used` (see `subgoals`)."""
         node = GoalNode(goal, 0.0)
         if not self._below(goal, state, threshold, node) or goal in path or depth > MAX_DEPTH:
             return node
@@ -234,7 +245,7 @@ class TaskPlanner:
             if own is not None and own >= threshold:
                 return node
         learner = self.learner if parts is None or parts[0] is not None else None  # nothing to analyse
-        candidates = self.retrieve(goal, state, used)
+        candidates = self.retrieve(goal, state, used, own)
         if not candidates and parts is not None and learner is None:
             return node  # the conditions alone make the goal: hand-written skills may serve it too
         if not candidates:
@@ -270,7 +281,7 @@ class TaskPlanner:
             return node
         fallback = None
         for a, i in scored:
-            opt = IntentionNode(i, a, False, self.subgoals(i, state, depth, used, path, where))
+            opt = IntentionNode(i, a, False, self.subgoals(i, state, depth, used, path, where, waiting=True))
             nodes.append(opt)
             if any(sub.executing() for sub in opt.subgoals):
                 node.options.append(opt)
@@ -327,28 +338,47 @@ class TaskPlanner:
             self.on_failure(goal, where)
 
     def subgoals(
-        self, intention: Intention, state: BeliefState, depth: int, used: frozenset, path: tuple, where: str
+        self,
+        intention: Intention,
+        state: BeliefState,
+        depth: int,
+        used: frozenset,
+        path: tuple,
+        where: str,
+        *,
+        waiting: bool = False,
     ) -> list[GoalNode]:
+        """The intention's conditions below threshold, expanded, its controls taken for
+        the branch below. An intention that waits (affordance 0) sets nothing, so a
+        skill pulling its own controls its own way may still serve its affordance
+        directly: it only starts what the intention will do (a pump primed by the very
+        strokes that later deliver, tests/domains/primer.pug); the learner learns one
+        only where no other control changes what the affordance reads."""
         cskill = self.processor.skills[intention.skill]
         env = intention.bindings()
-        used = used | self.controls_of(intention)
+        mine = self.controls_of(intention)
+        used = used | mine
+        own = frozenset(self._control_signs(intention)[1].items()) if waiting else frozenset()
         out = []
-        if used >= self._all_controls(state):
+        if used >= self._all_controls(state) and not own:
             return out  # every control is taken higher in this branch: nothing could serve
         for cond in cskill.conditions:
             if not cond.is_concept:
                 continue
             sub = goal_of(cond.condition, env)
             if self._below(sub, state, self.threshold):
-                out.append(self.expand(sub, state, self.threshold, depth + 1, used, path, where))
+                out.append(self.expand(sub, state, self.threshold, depth + 1, used, path, where, own))
         return out
 
-    def retrieve(self, goal: Goal, state: BeliefState, used: frozenset) -> list[Intention]:
-        """Instances of the skills whose target matches the goal, avoiding used controls.
-        Worked out once per layout when every such skill's instances depend only on it."""
+    def retrieve(
+        self, goal: Goal, state: BeliefState, used: frozenset, own: frozenset = frozenset()
+    ) -> list[Intention]:
+        """Instances of the skills whose target matches the goal, avoiding used controls
+        (but for one pulling only `own` ones their own way, see `subgoals`). Worked out
+        once per layout when every such skill's instances depend only on it."""
         layer = state.layer
         if layer is not None and layer is self._retrieved_layer:
-            found = self._retrieved.get((goal, used))
+            found = self._retrieved.get((goal, used, own))
             if found is not None:
                 return found  # no check to record: a replay is for the same layer
         out = []
@@ -358,13 +388,17 @@ class TaskPlanner:
             if cskill is None:
                 continue
             static = static and cskill.layout_only(layer)
-            out.extend(i for i in cskill.instances(state, goal) if not self.controls_of(i) & used)
+            out.extend(
+                i
+                for i in cskill.instances(state, goal)
+                if not self.controls_of(i) & used or (own and set(self._control_signs(i)[1].items()) <= own)
+            )
         if static:
             if layer is not self._retrieved_layer:
                 self._retrieved, self._retrieved_layer = {}, layer
-            self._retrieved[(goal, used)] = out
+            self._retrieved[(goal, used, own)] = out
         else:
-            self._note("retrieve", goal, used, out)
+            self._note("retrieve", goal, used, own, out)
         return out
 
     def controls_of(self, intention: Intention) -> frozenset:

@@ -47,8 +47,9 @@ from test_domains import DOMAINS, LEARNER_GAPS
 from pug.beliefs import CPattern, Inference, instantiate, match_conditions, match_elements
 from pug.errors import PugError
 from pug.expr import FunctionLibrary, compile_expr
+from pug.learn import serving
 from pug.session import make_session
-from pug.state import StateProcessor
+from pug.state import StateProcessor, goal_of
 from pug.syntax import ast
 from pug.task import TaskPlanner
 from pug.worlds.process import ProcessWorld
@@ -220,6 +221,8 @@ def judge(d: Learned, percepts: dict) -> int:
             where = (name, intention.text(), percepts, affordance, before, after)
             judged += 1
             if affordance > TINY:
+                if after <= before + GAINED and _serves_a_goal_reached(d, target, step(d, percepts, executed)):
+                    continue  # the served skill's own target is reached: nothing is left for it to afford
                 assert after > before + GAINED, ("affordance > 0 but the step does not help", where)
             elif affordance == 0.0:
                 assert after <= before + below, ("affordance 0 but the executed step helps", where)
@@ -230,6 +233,18 @@ def judge(d: Learned, percepts: dict) -> int:
                     after_full = measure(step(d, percepts, full))
                     assert after_full <= before + below, ("affordance 0 but a full step helps", where, after_full)
     return judged
+
+
+def _serves_a_goal_reached(d: Learned, target, percepts: dict) -> bool:
+    """Whether `target` is the affordance of a skill whose own target is fully held in
+    `percepts`: a support's step that reaches it (the pump primed by the stroke that
+    fills the bucket) leaves the served skill nothing to do, and its affordance 0."""
+    served = serving(d.kb, target)
+    if served is None:
+        return False
+    skill, env = served
+    goal = goal_of(skill.target, env)
+    return d.served(goal, d.inference.infer(percepts)) >= 1.0 - 1e-9
 
 
 def _one_entity_in_two_roles(skill: ast.Skill, env: dict) -> bool:

@@ -30,11 +30,7 @@ DOMAINS = sorted(HERE.glob("*.pug"))
 NAMES = [p.stem for p in DOMAINS]
 
 # domain -> what the learner on main lacks for it (the case of issue 9)
-LEARNER_GAPS: dict[str, str] = {
-    "primer": "case 7, a control that opens its own gate (a pump primed by its own strokes): one step "
-    "gains nothing at prime 0, and the prime, which its affordance reads, is changed only by the control "
-    "the task planner has taken higher in the branch (docs/learning.md section 7)",
-}
+LEARNER_GAPS: dict[str, str] = {}
 
 
 # controls a correct run never sets, because they cannot help the goal: the heater

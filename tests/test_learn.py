@@ -370,3 +370,32 @@ def test_random_layouts_learning_from_scratch(seed, tmp_path):
     session, result, records = run(path, tmp_path=tmp_path)
     assert result.achieved and result.collisions == 0, result.reason
     assert min_clearance(tmp_path / "trace.jsonl") > 0.0
+
+
+PRIMER = Path(__file__).parent / "domains" / "primer.pug"
+
+LEVER = """
+(include "{primer}")
+(control pump ^lever :max 1.0)
+(process (levering ?p)
+  :elements ((pump ^id ?p ^lever ?k ^prime ?r))
+  :changes ((pump ^id ?p ^prime (* 0.3 (max 0.0 ?k) (- 1.0 ?r)))))
+"""
+
+
+def test_a_control_that_opens_its_own_gate_serves_its_own_affordance_only_where_nothing_else_can(tmp_path):
+    """primer.pug: the stroke delivers only as far as the pump is primed, and only the
+    stroke primes it. The stroke's skill waits (affordance 0 at prime 0), and with no
+    other control to raise its affordance its own stroke serves it, the same way
+    (`stroke-plus-for-stroke-plus`, TaskPlanner.subgoals). Given a priming lever as
+    well, the support is the lever: the stroke never serves its own affordance then."""
+    session, result, _ = run(PRIMER, tmp_path=tmp_path)
+    assert result.achieved
+    assert sorted(result.learned_skills) == ["stroke-plus-for-stroke-plus", "stroke-plus-to-bucket-full"]
+    lever = tmp_path / "lever.pug"
+    lever.write_text(LEVER.format(primer=PRIMER))
+    session = make_session(PRIMER, [lever], learn=True)
+    result = session.agent.run()
+    assert result.achieved
+    assert "lever-plus-for-stroke-plus" in result.learned_skills
+    assert not any(n.startswith("stroke-") and "-for-" in n for n in result.learned_skills)

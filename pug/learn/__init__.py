@@ -31,7 +31,7 @@ from pug.learn.build import build, element_id, kept_elements, skill_name, unique
 from pug.learn.chain import Chain, settle
 from pug.learn.output import HEADER, learned_source, write_learned
 from pug.learn.retrieve import Control, Retrieval, applicable, retrieve
-from pug.learn.target import LearningFailure, Target, analyse_target, lookahead
+from pug.learn.target import LearningFailure, Target, analyse_target, lookahead, reads_rest_point
 from pug.memory import KnowledgeBase
 from pug.state import Goal, goal_of
 from pug.syntax import ast
@@ -42,6 +42,7 @@ __all__ = [
     "Learner",
     "LearningFailure",
     "learned_source",
+    "serving",
     "skill_key",
     "write_learned",
 ]
@@ -143,20 +144,31 @@ class Learner:
         retrieval, env = here
         controls = retrieval.controls()
         allowed = [c for c in controls if not _excluded(c, env, exclude)]
+        above = None if allowed else self._above(goal, state)
+        own = _own_pull(self.kb, goal, controls, env, above) if above is not None else {}
+        if own:
+            # only the skill this goal serves drives what its affordance reads (a pump
+            # primed by its own strokes): a support may pull its control its way, which
+            # only starts what that skill will do; the planner lets it serve while that
+            # skill waits (TaskPlanner.subgoals)
+            allowed = list(controls)
         if not allowed:
             taken = ", ".join(sorted({c.attr for c in controls}))
             raise LearningFailure(
                 f"{goal.text()}: the processes that change it are driven by {taken}, already set by the skill this goal serves"
             )
         analysis = prepare(self.kb, target, retrieval, env)
-        above = self._above(goal, state)
+        above = self._above(goal, state) if above is None else above
         choices, reasons, known = [], [], False
         for control in allowed:
             shape = kept_elements(target, retrieval, control)  # the skill's elements, as build keeps them
             role = _role(control.entity_var, target.head_ids, control.entity_type, shape)
             base = (target.name, target.negated, role, control.attr)
             signs = {s for s in (1.0, -1.0) if (*base, s) in self.keys}
-            barred = _fights(above, (env.get(control.entity_var), control.attr))
+            key = (env.get(control.entity_var), control.attr)
+            barred = _fights(above, key)
+            if key in own:
+                barred.setdefault(-own[key], "it would pull the control of the skill it serves the other way")
             choice = choose(analysis, control, signs, barred, eager=chain is not None)
             if isinstance(choice, str):
                 if choice == "already learned":
@@ -281,24 +293,67 @@ def _here(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal: Goal, s
     return applicable(retrieval, target, env0, state, set(kb.concepts))
 
 
+def serving(kb: KnowledgeBase, goal: Goal) -> tuple[ast.Skill, dict] | None:
+    """The skill whose :conditions hold `goal`'s concept, and its bindings from
+    `goal`'s ids; None when no skill's do."""
+    for skill in kb.skills.values():
+        for cond in skill.conditions:
+            if isinstance(cond, ast.Pattern) and cond.type == goal.predicate and skill.target is not None:
+                env = CPattern(ast.Pattern(cond.type, (ast.Slot("id", cond.get("id")),))).match({"id": goal.id}, {})
+                if env is not None:
+                    return skill, env
+    return None
+
+
 def _served(kb: KnowledgeBase, goal: Goal):
     """The chain of goals above `goal`: the target of the skill whose :conditions hold
     `goal`'s concept, instantiated with `goal`'s ids, then the goal above that one."""
-    while True:
-        above = None
-        for skill in kb.skills.values():
-            for cond in skill.conditions:
-                if isinstance(cond, ast.Pattern) and cond.type == goal.predicate and skill.target is not None:
-                    env = CPattern(ast.Pattern(cond.type, (ast.Slot("id", cond.get("id")),))).match({"id": goal.id}, {})
-                    if env is not None:
-                        above = goal_of(skill.target, env)
-                        break
-            if above is not None:
-                break
-        if above is None:
-            return
-        yield above
-        goal = above
+    while (found := serving(kb, goal)) is not None:
+        skill, env = found
+        goal = goal_of(skill.target, env)
+        yield goal
+
+
+def _own_pull(
+    kb: KnowledgeBase, goal: Goal, controls, env: dict, above: list[tuple[Goal, Analysis]]
+) -> dict[tuple, float]:
+    """(entity id, attribute) -> sign of the skill whose affordance `goal` is, when
+    every control in `controls` is one of that skill's own and that skill's gate is
+    shut (`_shut`); else {}. Not for a chain skill's affordance: it already judges the
+    control at the level's rest point, and a step of its own control only moves that
+    horizon (docs/learning.md, case 1)."""
+    served = serving(kb, goal)
+    concept = kb.concepts.get(goal.predicate)
+    if served is None or concept is None or reads_rest_point(kb, concept):
+        return {}
+    skill, senv = served
+    pulls = {}
+    for c in skill.control:
+        ident, value = c.get("id"), next((s.value for s in c.slots if s.attr != "id"), None)
+        ident = senv.get(ident.name) if isinstance(ident, ast.Var) else getattr(ident, "name", ident)
+        attr = next((s.attr for s in c.slots if s.attr != "id"), None)
+        if isinstance(value, ast.Sym) and value.name in ("+", "-"):
+            pulls[(ident, attr)] = 1.0 if value.name == "+" else -1.0
+    keys = {(env.get(c.entity_var), c.attr) for c in controls}
+    if not keys or not keys <= set(pulls):
+        return {}
+    return pulls if _shut(goal_of(skill.target, senv), above, keys) else {}
+
+
+def _shut(served: Goal, above: list[tuple[Goal, Analysis]], keys: set[tuple]) -> bool:
+    """Whether the controls `keys` change nothing of the core of `served` (the target
+    of the skill they belong to) in the current state, for either sign: a gate that is
+    shut (a pump not yet primed delivers nothing however hard it is worked), so a step
+    of them can only start what that skill will do. Not where they act on it but the
+    step does not help (a car rolling back, its engine weaker than the slope): pulling
+    them anyway would be that skill run against its own affordance's verdict (§3.2;
+    tests/test_gym.py's mountain car; docs/learning.md, case 1)."""
+    analysis = next((a for g, a in above if g == served), None)
+    if analysis is None:
+        return False  # nothing to judge it on
+    mine = [c for c in analysis.retrieval.controls() if (analysis.env.get(c.entity_var), c.attr) in keys]
+    steps = [gain_now(analysis, c, sign) for c in mine for sign in (1.0, -1.0)]
+    return bool(mine) and all(g is not None and abs(g) <= EPS for g in steps)
 
 
 def _fights(above: list[tuple[Goal, Analysis]], key: tuple) -> dict[float, str]:
