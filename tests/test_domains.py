@@ -61,6 +61,7 @@ NEVER_SET: dict[str, list[tuple[str, str]]] = {
     "hutch": [("L2", "watts")],  # the lamp over the other hutch
     "cascade": [("T4", "sluice"), ("T5", "sluice")],  # T4 feeds T3 but is dry; T5 feeds T1
     "modes": [("D1", "fan")],  # its ^mode is off
+    "rainfeed": [("B1", "drain")],  # it can only drain: run backward it does nothing, the rain fills
 }
 
 

@@ -399,3 +399,47 @@ def test_a_control_that_opens_its_own_gate_serves_its_own_affordance_only_where_
     assert result.achieved
     assert "lever-plus-for-stroke-plus" in result.learned_skills
     assert not any(n.startswith("stroke-") and "-for-" in n for n in result.learned_skills)
+
+
+AQUARIUM = """
+(control heater ^power :max 1.0)
+(concept (warm ^id ?t)
+  :elements ((tank ^id ?t ^temp ?c))
+  :veracity (cond ((>= ?c 26.0) 1.0) ((<= ?c 18.0) 0.0) (t (/ (- ?c 18.0) 8.0))))
+(process (cooling ?t)
+  :elements ((tank ^id ?t ^temp ?c))
+  :changes ((tank ^id ?t ^temp (* -0.01 (- ?c 18.0)))))
+(process (heating ?h ?t)
+  :elements ((heater ^id ?h ^power ?p ^tank ?t) (tank ^id ?t ^temp ?c))
+  :changes ((tank ^id ?t ^temp (* 0.4 ?p))))
+(motive (warm ^id ?t) :function 1.0 :type achievement)
+(scenario heat-up
+  :world process
+  :entities ((heater ^id H1 ^tank T1) (tank ^id T1 ^temp 18.0))
+  :goals ((warm ^id T1))
+  :max-cycles 300)
+"""
+
+HEAT_HARD = """
+(skill (heat-hard ?t ?h)
+  :elements ((tank ^id ?t) (heater ^id ?h ^tank ?t))
+  :control ((heater ^id ?h ^power (min 1.0 (* 50.0 $MISMATCH))))
+  :target (warm ^id ?t))
+"""
+
+
+def test_drift_against_the_step_balances_it_short_of_the_goal(tmp_path):
+    """docs/learning.md section 2: the learned step 0.4 (1 - V) meets the cooling
+    0.01 x 8 V at V* = 0.4 / 0.48 = 0.833, below the 0.99 threshold, so the run ends at
+    its cycle limit there; a hand-written PUG/U control of higher gain reaches it."""
+    path = tmp_path / "aquarium.pug"
+    path.write_text(AQUARIUM)
+    session, result, _ = run(path, tmp_path=tmp_path)
+    assert not result.achieved and result.reason == "cycle limit"
+    assert result.learned_skills == ["power-plus-to-warm"]
+    [(_goal, veracity)] = result.goals
+    assert veracity == pytest.approx(0.4 / 0.48, abs=1e-3)
+    hard = tmp_path / "hard.pug"
+    hard.write_text(HEAT_HARD)
+    _session, result, _ = run(path, [hard], learn=False, tmp_path=tmp_path)
+    assert result.achieved

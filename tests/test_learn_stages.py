@@ -316,6 +316,28 @@ def test_just_above_its_mark_a_cistern_learns_the_drain():
     assert choice.gains.sign == 1.0 and choice.helps_now
 
 
+@pytest.mark.parametrize("water", [0.0, 5.0, 9.5])
+def test_a_gain_that_is_all_drift_learns_no_skill(water):
+    """rainfeed.pug: the rain fills the tank whatever the bilge pump does, and run
+    backward, (max 0 ?u), the pump does nothing. Its executed step's gain is the rain's
+    alone, so neither sign is learned for it, with the feeder known or not; the
+    feeder, whose own step adds to the rain's, is."""
+    kb = load([DOMAINS / "rainfeed.pug"])
+    percepts = {
+        "feeder": [{"id": "F1", "tank": "T1", "feed": 0.0}],
+        "bilge": [{"id": "B1", "tank": "T1", "drain": 0.0}],
+        "tank": [{"id": "T1", "water": water}],
+    }
+    target, retrieval, env = pipeline(kb, Goal("tank-full", "T1"), percepts)
+    analysis = prepare(kb, target, retrieval, env)
+    [feed] = [c for c in retrieval.controls() if c.attr == "feed"]
+    [drain] = [c for c in retrieval.controls() if c.attr == "drain"]
+    for known in (set(), {1.0}, {-1.0}):
+        assert choose(analysis, drain, known) == "neither sign raises it anywhere in the reachable range"
+    choice = choose(analysis, feed, set())
+    assert choice.gains.sign == 1.0 and choice.helps_now
+
+
 BOLT = (DOMAINS / "bolt.pug").read_text(encoding="utf-8")
 
 

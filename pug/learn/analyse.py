@@ -9,7 +9,8 @@ into the target's core (§4.3, §4.5):
 * the *marginal* gain: the full gain minus the gain of the step with C at rest too,
   i.e. what the control itself contributes;
 * the *executed* gain: as the full gain with C = S x M x (1 - V), the step a skill
-  actually takes while its target has veracity V (§3.1).
+  actually takes while its target has veracity V (§3.1); and its *executed share*,
+  the executed gain minus the rest step's, what the control adds to that step.
 
 Whether and which way a control can help is decided on these expressions over the
 *reachable range* of their variables (`ranges`), not over a few probe states: the
@@ -57,6 +58,7 @@ class Gains:
     full_next: ast.Expr  # the core after a full-effect step
     exec_next: ast.Expr  # the core after the executed step S x M x (1 - V)
     marginal: ast.Expr
+    exec_rest: ast.Expr  # the core after a step with C at rest too (drift alone)
     # drift (a process no control drives) changes what the control changes: the
     # executed step can balance it, and its gain fall to rounding at the balance
     balanced: bool = False
@@ -104,6 +106,7 @@ def gains(target: Target, retrieval: Retrieval, control: Control, sign: float) -
         full_next=algebra.fold(full),
         exec_next=algebra.fold(executed),
         marginal=algebra.fold(ast.Call("-", (full, rest))),
+        exec_rest=algebra.fold(rest),
         balanced=bool(moved & drifting),
     )
 
@@ -151,7 +154,7 @@ def choose(
     may come while the learner is not asked (it retries a goal only after a while)."""
     barred = barred or {}
     library, box, env = analysis.library, analysis.box, analysis.env
-    by_sign: dict[float, tuple[Gains, float, float, float]] = {}
+    by_sign: dict[float, tuple[Gains, float, float, float, float]] = {}
     for sign in (1.0, -1.0):
         g = gains(analysis.target, analysis.retrieval, control, sign)
         if g is None:
@@ -161,14 +164,19 @@ def choose(
         now_m = _safe(marginal, env)
         now_e = _safe(executed, env)
         now_e = now_e if now_e is not None else 0.0
+        share = _safe(_diff(g.exec_next, g.exec_rest, library), env)
         # the current state is in the range, and there the step actually taken counts
-        # too (near a set-point a full step overshoots where the executed one helps)
-        best = max(maximise(marginal, box, env), now_e)
-        by_sign[sign] = (g, best, now_m if now_m is not None else 0.0, now_e)
-    (_, best_p, now_p, _), (_, best_m, now_m, _) = by_sign[1.0], by_sign[-1.0]
+        # too (near a set-point a full step overshoots where the executed one helps),
+        # but only as far as the control makes it help: a gain that is all drift (a
+        # pump run backward that does nothing while the rain fills the tank) is no
+        # reason for a skill (§3.2: executing it raises the target because of it)
+        helps = now_e if share is not None and share > EPS else 0.0
+        best = max(maximise(marginal, box, env), helps)
+        by_sign[sign] = (g, best, now_m if now_m is not None else 0.0, helps, now_e)
+    (_, best_p, now_p, *_), (_, best_m, now_m, *_) = by_sign[1.0], by_sign[-1.0]
     if max(best_p, best_m) <= EPS:
         return "neither sign raises it anywhere in the reachable range"
-    shut = max(abs(now_p), abs(now_m), abs(by_sign[1.0][3]), abs(by_sign[-1.0][3])) <= EPS
+    shut = max(abs(now_p), abs(now_m), abs(by_sign[1.0][4]), abs(by_sign[-1.0][4])) <= EPS
     opened = _opened_now(analysis, by_sign) if shut else None
     if opened is not None:
         # no effect at all here, a shut gate: the state calls for the sign that helps
