@@ -90,6 +90,9 @@ def _execute(
         from pug.plot import check_plot_path
 
         check_plot_path(plot_path)  # a bad --plot is reported before the run, not after
+    from collections import deque
+
+    from pug.diagnose import WINDOW, drift_balance
     from pug.events import Bus, Recorder
     from pug.trace import Trace
 
@@ -110,8 +113,11 @@ def _execute(
         session = make_session(
             path, kb_paths, learn=not no_learn, max_cycles=max_cycles, bus=bus, scenario_name=scenario_name
         )
+        last: deque = deque(maxlen=WINDOW)  # the run's last cycles, for the diagnosis after it
         try:
-            result = session.agent.run()
+            while session.agent.result is None:
+                last.append(session.agent.step())
+            result = session.agent.result
         except PugError as exc:  # a fault in an expression: point at text the user can read
             from pug.learn.output import locate_fault
 
@@ -120,6 +126,8 @@ def _execute(
         if trace is not None:
             trace.close()
     reporter.summary(session, result)
+    for line in drift_balance(session.agent, last):
+        reporter.say(line)
     if plot_path:
         from pug.plot import plot_run
 

@@ -443,3 +443,23 @@ def test_drift_against_the_step_balances_it_short_of_the_goal(tmp_path):
     hard.write_text(HEAT_HARD)
     _session, result, _ = run(path, [hard], learn=False, tmp_path=tmp_path)
     assert result.achieved
+
+
+def test_the_run_tells_a_drift_balance_and_nothing_else(tmp_path, monkeypatch):
+    """pug/diagnose.py: after the aquarium's stall `pug learn` says the skills' steps only
+    balance the drift (held at 0.833, the cooling 0.00833 a cycle); a run that reaches
+    its goal, one still rising at its cycle limit and one with no drift say nothing."""
+    monkeypatch.chdir(tmp_path)
+    Path("aquarium.pug").write_text(AQUARIUM)
+    Path("hard.pug").write_text(HEAT_HARD)
+    told = "only balance that drift"
+    r = CliRunner().invoke(main, ["learn", "aquarium.pug", "-o", "learned.pug"])
+    assert r.exit_code == 1 and told in r.output
+    assert "(warm ^id T1) held at 0.833 < 0.99" in r.output and "lower it by 0.00833 a cycle" in r.output
+    r = CliRunner().invoke(main, ["run", "aquarium.pug", "--kb", "hard.pug", "--no-learn"])
+    assert r.exit_code == 0 and told not in r.output
+    r = CliRunner().invoke(main, ["run", "aquarium.pug", "--kb", "learned.pug", "--no-learn", "--max-cycles", "40"])
+    assert r.exit_code == 1 and told not in r.output  # still rising
+    Path("dry.pug").write_text(AQUARIUM.replace("(* -0.01 (- ?c 18.0))", "0.0").replace("0.4 ?p", "0.0004 ?p"))
+    r = CliRunner().invoke(main, ["learn", "dry.pug"])
+    assert r.exit_code == 1 and told not in r.output  # too weak, but nothing pulls back
