@@ -353,7 +353,8 @@ class TaskPlanner:
         skill pulling its own controls its own way may still serve its affordance
         directly: it only starts what the intention will do (a pump primed by the very
         strokes that later deliver, tests/domains/primer.pug); the learner learns one
-        only where no other control changes what the affordance reads."""
+        only where no other control changes what the affordance reads and the
+        intention's gate is shut (`learn._shut`)."""
         cskill = self.processor.skills[intention.skill]
         env = intention.bindings()
         mine = self.controls_of(intention)
