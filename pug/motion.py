@@ -49,7 +49,7 @@ from dataclasses import dataclass
 from pug.beliefs import Belief, BeliefState, instantiate
 from pug.simulate import Simulator, Trajectory
 from pug.state import Goal, Intention, StateProcessor
-from pug.stops import ZERO, cancelling
+from pug.stops import CANCEL_CYCLES, ZERO, cancelling
 from pug.syntax import ast
 from pug.task import GoalNode, TaskPlanner
 
@@ -61,6 +61,9 @@ CONTACT = 0.5  # a predicted harm this true is a contact; below it, a near miss
 PROGRESS_WEIGHT = 1.0  # weight of the goals' final veracity in a trajectory's value
 BLOCKED_HORIZONS = 2  # a window this many horizons long judges whether progress is blocked
 BLOCKED_GAIN = 0.05  # progress is blocked when the window closed less of what the goals lack
+# cycles in a row the plan run drives controls that cancel (nothing else acting) that block
+# progress at once: half the stop rule's CANCEL_CYCLES, so the planner acts before it stops
+CANCEL_BLOCKS = CANCEL_CYCLES // 2
 
 
 @dataclass(frozen=True, slots=True)
@@ -156,6 +159,9 @@ class MotionPlanner:
         self._searched = -1  # the cycle of the last search
         self.detour: Goal | None = None  # pursued in the goal's place while progress is blocked
         self.tried: set[Goal] = set()  # detours reached or abandoned: never taken again
+        self._cancelled = 0  # cycles in a row the plan returned drove controls that cancel
+        self._cancel_parts: dict = {}  # the last such plan's cancelling controls
+        self._serving: frozenset[Intention] = frozenset()  # the detour's own intentions
 
     def carry(self, previous: MotionPlanner) -> None:
         """Keep a detour under way, and those tried, across a rebuild of the planners
@@ -181,6 +187,8 @@ class MotionPlanner:
                 if side not in self._told:
                     self.on_side(side)
         self._told = held
+        self._cancel_parts = self._cancels(chosen, state)  # read by _blocked and _give_way
+        self._cancelled = self._cancelled + 1 if self._cancel_parts else 0
         return chosen
 
     def _plan(self, trees: list[GoalNode], state: BeliefState) -> list[Intention]:
@@ -243,6 +251,8 @@ class MotionPlanner:
         if detour is not None:
             v = detour.veracity(state)
             if v >= self.threshold or self._blocked(1):
+                if v < self.threshold:
+                    self._give_way()
                 self.tried.add(detour)
                 self.detour = detour = None
                 self._restart()
@@ -258,6 +268,7 @@ class MotionPlanner:
         if detour != self.detour:  # a new detour: the search's history was about the goals
             self.detour = detour
             self._restart()
+        self._serving = frozenset(node.executing())
         return [node]
 
     def _blocked(self, n: int) -> bool:
@@ -267,14 +278,29 @@ class MotionPlanner:
         toward its target, or slowing near it, is not blocked). Failed searches alone do
         not block: among obstacles they come and go on the way, and taking a detour on 4
         in a row sent clutter's robot from gap to gap (docs/sweeps.md)."""
+        if self._cancelled >= CANCEL_BLOCKS:
+            return True
         w = self._window
         if len(w) < w.maxlen or self._searched < self._planned - len(w):
             return False
         return w[-1] - w[0] < BLOCKED_GAIN * (n - w[0])
 
+    def _give_way(self) -> None:
+        """A detour abandoned while its intentions and others drive a control opposite
+        ways (a gap's approach against the margin's move-away) gives way: the trace's
+        `side` event tells the control, the intentions kept and the detour's left."""
+        if self.on_side is None:
+            return
+        for key, parts in self._cancel_parts.items():
+            over = tuple(i for i, _v in parts if i in self._serving)
+            kept = tuple(i for i, _v in parts if i not in self._serving)
+            if over and kept:
+                self.on_side(Side(key, kept, over))
+
     def _restart(self) -> None:
         """Forget the search's history: it was about other goals."""
         self._best, self._since_best, self._failed, self._skip = -1.0, 0, 0, 0
+        self._cancelled, self._cancel_parts = 0, {}
         self._window.clear()
         self.committed, self._expected, self._chosen, self._searched_base = [], None, None, []
 

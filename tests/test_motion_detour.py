@@ -13,7 +13,7 @@ from layouts import at_first_search, min_clearance, run_learning
 
 from pug.beliefs import Inference
 from pug.session import bundled
-from pug.state import Goal
+from pug.state import Goal, Intention
 from pug.syntax.loader import load
 
 KB = load([bundled("kb/rover.pug")])
@@ -168,3 +168,46 @@ def test_a_robot_stuck_at_a_walls_face_goes_through_its_opening_to_the_target(tm
     xs = [(r["entities"]["R1"]["x"], r["entities"]["R1"]["y"]) for r in records if r["type"] == "cycle"]
     crossing = next(y for x, y in xs if x > 4.476)
     assert 4.32 < crossing < 5.13
+
+
+def test_controls_that_cancel_block_progress_before_the_stop_rule_ends_the_run(monkeypatch):
+    """A plan whose controls cancel (nothing else acting) for CANCEL_BLOCKS cycles in a
+    row blocks progress at once: a detour is chosen before the stop rule's CANCEL_CYCLES
+    end the run, long before the two-horizon window would fill (clutter seed 594 ended
+    'controls cancel' with a detour in reach)."""
+    from pug import motion, stops
+
+    agent, planner, state, trees = at_first_search()
+    monkeypatch.setattr(planner, "_still_valid", lambda *args: [])
+    key = ("R1", "move-rate")
+    monkeypatch.setattr(planner, "_cancels", lambda intentions, _s: {key: [(i, 0.1) for i in intentions]})
+    chosen = []
+    choose = planner._choose_detour
+    monkeypatch.setattr(planner, "_choose_detour", lambda *a: chosen.append(choose(*a)) or chosen[-1])
+    planner._restart()
+    for _ in range(motion.CANCEL_BLOCKS):
+        planner.plan(trees, state)
+    assert not chosen
+    planner.plan(trees, state)
+    assert chosen and chosen[0].predicate == "robot-in-gap"
+    assert motion.CANCEL_BLOCKS + 1 < stops.CANCEL_CYCLES
+    assert len(planner._window) < planner._window.maxlen  # the window alone would not have
+
+
+def test_a_detour_that_cancels_gives_way_and_the_trace_says_which_side():
+    """A detour abandoned while its move and a margin's move-away cancel: the `side`
+    told keeps the margin's intention over the detour's (clutter seed 594's pair)."""
+    _agent, planner, _state, _trees = at_first_search()
+    told = []
+    planner.on_side = told.append
+    gap = Goal("robot-in-gap", ("R1", "B5", "B6"))
+    mine = Intention("move-plus-to-robot-in-gap", ("R1", "B5", "B6"), (), gap)
+    margin = Intention(
+        "move-minus-to-not-robot-too-close", ("R1", "B6"), (), Goal("robot-too-close", ("R1", "B6"), True)
+    )
+    planner._serving = frozenset({mine})
+    planner._cancel_parts = {("R1", "move-rate"): [(mine, 0.047), (margin, -0.047)]}
+    planner._give_way()
+    assert [s.record()["text"] for s in told] == [
+        "R1 ^move-rate: (move-minus-to-not-robot-too-close R1 B6) over (move-plus-to-robot-in-gap R1 B5 B6)"
+    ]
