@@ -437,6 +437,9 @@ def test_drift_against_the_step_balances_it_short_of_the_goal(tmp_path):
     session, result, _ = run(path, tmp_path=tmp_path)
     assert not result.achieved and result.reason == "cycle limit"
     assert result.learned_skills == ["power-plus-to-warm"]
+    # where the step sinks to its floor the skill waits, and its own power may not serve
+    # it: the heater acts on the water now, its gate is open (docs/learning.md, case 1)
+    assert any("its gate is open" in f for f in result.failures), result.failures
     [(_goal, veracity)] = result.goals
     assert veracity == pytest.approx(0.4 / 0.48, abs=1e-3)
     hard = tmp_path / "hard.pug"

@@ -145,7 +145,8 @@ class Learner:
         controls = retrieval.controls()
         allowed = [c for c in controls if not _excluded(c, env, exclude)]
         above = None if allowed else self._above(goal, state)
-        own = _own_pull(self.kb, goal, controls, env, above) if above is not None else {}
+        mine = _own_pull(self.kb, goal, controls, env) if above is not None else None
+        own = mine[1] if mine is not None and _shut(mine[0], above, set(mine[1])) else {}
         if own:
             # only the skill this goal serves drives what its affordance reads (a pump
             # primed by its own strokes): a support may pull its control its way, which
@@ -154,8 +155,14 @@ class Learner:
             allowed = list(controls)
         if not allowed:
             taken = ", ".join(sorted({c.attr for c in controls}))
+            why = (
+                "; its gate is open (the control acts on its target now), so a support pulling it anyway would "
+                "run that skill against its own affordance"
+                if mine is not None
+                else ""
+            )
             raise LearningFailure(
-                f"{goal.text()}: the processes that change it are driven by {taken}, already set by the skill this goal serves"
+                f"{goal.text()}: the processes that change it are driven by {taken}, already set by the skill this goal serves{why}"
             )
         analysis = prepare(self.kb, target, retrieval, env)
         above = self._above(goal, state) if above is None else above
@@ -314,18 +321,17 @@ def _served(kb: KnowledgeBase, goal: Goal):
         yield goal
 
 
-def _own_pull(
-    kb: KnowledgeBase, goal: Goal, controls, env: dict, above: list[tuple[Goal, Analysis]]
-) -> dict[tuple, float]:
-    """(entity id, attribute) -> sign of the skill whose affordance `goal` is, when
-    every control in `controls` is one of that skill's own and that skill's gate is
-    shut (`_shut`); else {}. Not for a chain skill's affordance: it already judges the
-    control at the level's rest point, and a step of its own control only moves that
-    horizon (docs/learning.md, case 1)."""
+def _own_pull(kb: KnowledgeBase, goal: Goal, controls, env: dict) -> tuple[Goal, dict[tuple, float]] | None:
+    """The target of the skill whose affordance `goal` is, and (entity id, attribute)
+    -> that skill's sign for each control in `controls`, when every one is its own; else
+    None. A support may pull them only where that skill's gate is shut (`_shut`). Not
+    for a chain skill's affordance: it already judges the control at the level's rest
+    point, and a step of its own control only moves that horizon (docs/learning.md,
+    case 1)."""
     served = serving(kb, goal)
     concept = kb.concepts.get(goal.predicate)
     if served is None or concept is None or reads_rest_point(kb, concept):
-        return {}
+        return None
     skill, senv = served
     pulls = {}
     for c in skill.control:
@@ -336,8 +342,8 @@ def _own_pull(
             pulls[(ident, attr)] = 1.0 if value.name == "+" else -1.0
     keys = {(env.get(c.entity_var), c.attr) for c in controls}
     if not keys or not keys <= set(pulls):
-        return {}
-    return pulls if _shut(goal_of(skill.target, senv), above, keys) else {}
+        return None
+    return goal_of(skill.target, senv), {k: pulls[k] for k in keys}
 
 
 def _shut(served: Goal, above: list[tuple[Goal, Analysis]], keys: set[tuple]) -> bool:
