@@ -139,6 +139,34 @@ def test_the_signed_phase_is_continuous_where_the_rate_is_at_rest():
         assert rest(a=da, h=50.0, v=-0.05, y=3.0) == pytest.approx(at, abs=1e-3)
 
 
+@settings(max_examples=100, deadline=None, derandomize=True, database=None)
+@given(v=st.floats(0.002, 0.1), y=st.floats(0.0, 3.0), share=st.floats(0.01, 0.9), more=st.floats(0.0, 0.01))
+def test_braking_harder_than_it_takes_stops_the_cage_where_it_first_rests(v, y, share, more):
+    """hover.pug, the cage rising with its acceleration down: where bringing the
+    acceleration to rest would stop the rise and send the cage back down, the level is
+    judged where the rise first stops, so the rest point is never below the cage (run
+    to the end the speed reversed, and a cage braking gently near its floor looked
+    bound to fall back, so the winch eased off and the cage passed the floor by 0.4).
+    Braking harder still stops it no higher."""
+    kb, _target, chain = chain_of("hover", Goal("level-with", ("C1", "F1")))
+    _fn, rest = rest_function(kb, chain)
+    far = 50.0  # the floor far above: the core at rest reads the rest height linearly
+    here = 1.0 - (far - y) / 4.0  # the core were the cage to stop where it is
+    a = share * v  # still rising after the step as things are
+    assert rest(a=-a, h=far, v=v, y=y) >= here - 1e-9
+    assert rest(a=-a - more, h=far, v=v, y=y) <= rest(a=-a, h=far, v=v, y=y) + 1e-9
+
+
+def test_the_first_rest_is_continuous_where_the_braking_lands_exactly():
+    """Where bringing the acceleration to rest lands the speed exactly at 0, reading
+    the phase to its end and to the speed's first rest agree."""
+    kb, _target, chain = chain_of("hover", Goal("level-with", ("C1", "F1")))
+    _fn, rest = rest_function(kb, chain)
+    values = [rest(a=-a / 1000.0, h=50.0, v=0.02, y=1.0) for a in range(1, 60)]
+    steps = [abs(b - c) for b, c in zip(values, values[1:], strict=False)]
+    assert max(steps) < 20 * (sorted(steps)[len(steps) // 2] + 1e-9)
+
+
 def test_a_rate_rests_at_the_root_common_to_what_else_its_increment_reads():
     """dryer.pug: drying, (* -0.02 ?m (max 0 (/ (- ?c 20) 10))), stops at 20 degrees
     whatever the damp, so the drum's temperature rests at 20, not at 0."""

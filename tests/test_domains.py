@@ -85,12 +85,7 @@ STOPS: dict[str, tuple[str, str, str, str, float]] = {
 }
 
 # chains that reach the goal but not without passing the mark (docs/learning.md §7)
-OVERSHOOT_GAPS: dict[str, str] = {
-    "hover": "case 7 three deep to a set-point: the projection brakes the acceleration at a quarter of the "
-    "winch's step with the rates at rest, (1 - V) of a cage already near the floor, far weaker than the "
-    "executed step, so it eases off the braking too early and the cage passes the floor by 0.4 before it "
-    "comes back (docs/learning.md section 7)",
-}
+OVERSHOOT_GAPS: dict[str, str] = {}
 
 
 def _case_marks(name: str, *extra: str) -> list:

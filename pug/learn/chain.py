@@ -34,7 +34,8 @@ level whose increment reads the level itself linearly, with slope -1 <= s < 0 (a
 bulb's brightness following its dimmer), needs no braking: held at any rate it comes
 to rest where its increment vanishes, L_rest = L + g'/(-s), the rates as they are.
 A phase whose rate already moves the one above toward its rest (a falling cage's
-acceleration up) is run backward, as part of the swing that stops the one above. A
+acceleration up) is run backward, as part of the swing that stops the one above; one
+whose rate would carry the one above past its rest ends where that one first rests. A
 conjunct of the target that reads a rate and no level reads it as it is, and a level
 that decays in proportion to itself decays by its factor to the power of the time.
 The core at the rest point becomes the function ``*T-rest``; the analysis then runs
@@ -267,10 +268,13 @@ def _braked(target, chains, increments, at_rest, strength, friction, library) ->
                 time = ast.Call("*", (a, ast.Call("expt", (left, ast.Num(b)))))
             # every variable below moves at its increment, read at the mean of the one
             # above over this phase (exact for a linear increment and a symmetric swing)
+            end = r0
             if j >= 2:
-                time = _signed(time, state[path[j - 1]], at_rest[path[j - 1]], increments[path[j - 1]], rate, start, r0)
-            old, new = start, r0
-            moved: dict[str, ast.Expr] = {rate: r0}
+                time, end = _signed(
+                    time, state[path[j - 1]], at_rest[path[j - 1]], increments[path[j - 1]], rate, start, r0
+                )
+            old, new = start, end
+            moved: dict[str, ast.Expr] = {rate: end}
             for i in range(j - 1, -1, -1):
                 below = path[i]
                 mean = ast.Call("*", (ast.Num(0.5), ast.Call("+", (old, new)) if new != ast.Num(0.0) else old))
@@ -341,25 +345,40 @@ def _split(target: Target, chains, library: FunctionLibrary) -> dict[str, ast.Ex
     }
 
 
-def _signed(time, upper, u0, increment, rate, start, r0) -> ast.Expr:
-    """The phase's time, negative when the rate already moves the one above toward its
-    rest and bringing the rate to rest would not carry that one past it (a cage braking
-    its fall with the acceleration up): the rate is then part of the swing that stops
-    the one above, and the phase is run backward to where that swing began, so that
-    more of the braking rate moves the rest point the braking way. Run forward, the time
-    spent bringing the rate to 0 at the speed as it is counted against it, and the rest
-    point moved away (hover's cage drifted past its floor). At the rate's rest and where
-    bringing it to rest lands the rate above exactly at its own, both ways agree, so
-    the projection stays continuous."""
+def _signed(time, upper, u0, increment, rate, start, r0) -> tuple[ast.Expr, ast.Expr]:
+    """The phase's time and the rate's value at its end. Negative when the rate already
+    moves the one above toward its rest and bringing the rate to rest would not carry
+    that one past it (a cage braking its fall with the acceleration up): the rate is
+    then part of the swing that stops the one above, and the phase is run backward to
+    where that swing began, so that more of the braking rate moves the rest point the
+    braking way. Run forward, the time spent bringing the rate to 0 at the speed as it
+    is counted against it, and the rest point moved away (hover's cage drifted past its
+    floor). At the rate's rest and where bringing it to rest lands the rate above
+    exactly at its own, both ways agree, so the projection stays continuous.
+
+    Where bringing the rate to rest would carry the one above past its rest (braking
+    harder than it takes), the phase ends where the one above first comes to rest, the
+    rate part-way to its own: there the level stops, and the agent acts again. Run to
+    the end, the rate above reversed, and at the projection's cautious deceleration
+    (far below the step executed near the goal) a cage still braking gently looked
+    bound to fall back, so the winch eased off and the cage passed its floor by 0.4."""
     mean = ast.Call("*", (ast.Num(0.5), ast.Call("+", (start, r0)) if r0 != ast.Num(0.0) else start))
     delta = ast.Call("*", (time, algebra.substitute(algebra.unclipped(increment), {rate: mean})))
     error = ast.Call("-", (u0, upper)) if u0 != ast.Num(0.0) else ast.Call("-", (upper,))
     toward = ast.Call("*", (error, delta))
-    back = ast.Call(
-        "and", (ast.Call(">", (toward, ast.Num(0.0))), ast.Call("<=", (toward, ast.Call("*", (error, error)))))
+    square = ast.Call("*", (error, error))
+    back = ast.Call("and", (ast.Call(">", (toward, ast.Num(0.0))), ast.Call("<=", (toward, square))))
+    over = ast.Call(">", (toward, square))
+    # braking harder than it takes: the share of the phase until the rate above first
+    # rests, 1 - sqrt(1 - e^2 / toward) (the root of its quadratic travel, 1 where it
+    # lands exactly at rest, so continuous with the forward reading)
+    rests = ast.Call("-", (ast.Num(1.0), ast.Call("/", (square, toward))))
+    first = ast.Call("-", (ast.Num(1.0), ast.Call("sqrt", (ast.Call("max", (ast.Num(0.0), rests)),))))
+    share = ast.Cond(
+        (ast.CondClause(back, ast.Num(-1.0)), ast.CondClause(over, first), ast.CondClause(ast.Sym("t"), ast.Num(1.0)))
     )
-    sign = ast.Cond((ast.CondClause(back, ast.Num(-1.0)), ast.CondClause(ast.Sym("t"), ast.Num(1.0))))
-    return ast.Call("*", (sign, time))
+    end = ast.Call("+", (start, ast.Call("*", (ast.Call("-", (r0, start)), ast.Call("abs", (share,))))))
+    return ast.Call("*", (share, time)), end
 
 
 def _proportional(g: ast.Expr, var: str, library: FunctionLibrary) -> bool:
