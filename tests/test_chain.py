@@ -320,12 +320,22 @@ def test_two_chains_in_one_target_are_each_judged_on_their_own_part():
         assert [c.attr for c in part.retrieval.controls()] == (["east"] if "x" in axis else ["north"])
 
 
-def test_a_drone_learns_one_skill_per_axis_and_sign_and_no_cross_support(tmp_path):
+@pytest.mark.parametrize(("domain", "target"), [("drone", "landed"), ("helipad", "set-down")])
+def test_two_axes_learn_one_skill_per_axis_and_sign_and_no_cross_support(domain, target, tmp_path):
+    """Split (drone) or coupled in one term (helipad's straight-line distance), one
+    axis's control is never learned as a support of the other axis's skill: each
+    already serves the target itself (`Learner._siblings`). Before, the learner added
+    such supports (north for east, ...) and drone ran to its cycle limit."""
     out = tmp_path / "learned.pug"
-    r = CliRunner().invoke(main, ["learn", str(DOMAINS / "drone.pug"), "-o", str(out), "-q"])
+    r = CliRunner().invoke(main, ["learn", str(DOMAINS / f"{domain}.pug"), "-o", str(out), "-q"])
     assert r.exit_code == 0, r.output
     kb = load([out])
-    assert set(kb.skills) == {f"{c}-{s}-to-landed" for c in ("east", "north") for s in ("plus", "minus")}
+    assert set(kb.skills) == {f"{c}-{s}-to-{target}" for c in ("east", "north") for s in ("plus", "minus")}
+
+
+def test_a_term_reading_two_chains_keeps_one_rest_function():
+    _kb, _target, chain = chain_of("helipad", Goal("set-down", ("H1", "P1")))
+    assert chain is not None and chain.several and not chain.parts
 
 
 @pytest.mark.parametrize(

@@ -82,6 +82,10 @@ STOPS: dict[str, tuple[str, str, str, str, float]] = {
     "ladle": ("L1", "depth", "M1", "depth", 0.03),
     "boom": ("K1", "heading", "Z1", "heading", 0.6),
     "sled": ("S1", "x", "H1", "x", 0.05),
+    "gantry": ("H1", "depth", "B1", "depth", 0.05),
+    "tram": ("T1", "x", "P1", "x", 0.1),
+    "conveyor-belt": ("P1", "x", "K1", "x", 0.05),
+    "helipad": ("H1", "x", "P1", "x", 0.04),
 }
 
 # chains that reach the goal but not without passing the mark (docs/learning.md §7)

@@ -231,22 +231,26 @@ class Learner:
         return target, retrieval, chain
 
     def _siblings(self, goal: Goal, state: BeliefState) -> frozenset:
-        """When `goal` is the affordance of a skill whose target is a sum over several
-        chains (a drone's two axes), the controls of every chain of that target, as
-        (entity id, attribute): each is judged on its own chain's part, so another
-        axis's control is no support (it could raise this affordance only through the
-        (1 - V) both skills' steps share, by moving its own axis off the goal or
-        instead of the skill that serves it)."""
+        """When `goal` is the affordance of a skill whose target reads the levels of
+        several chains (a drone's two axes), the controls of every chain of that target,
+        as (entity id, attribute): another chain's control is no support, since it
+        already serves the target itself with skills of its own. Split into parts, it
+        could raise this affordance only through the (1 - V) both executed steps share,
+        by moving its own axis off the goal; coupled in one term (a straight-line
+        distance), by moving its axis for another skill's sake. Learned, such supports
+        ran beside the skill they served and pulled their axis off the pad (drone,
+        helipad: the cycle limit)."""
         for served in _served(self.kb, goal):
             try:
                 _t, _r, chain = self._analysed(served)
             except LearningFailure:
                 return frozenset()
             out = set()
-            for part in chain.parts if chain is not None else ():
-                here = _here(self.kb, part.target, part.retrieval, served, state)
-                if here is not None:
-                    out.update((here[1].get(c.entity_var), c.attr) for c in part.retrieval.controls())
+            if chain is not None and chain.several:
+                for part in chain.parts or (chain,):
+                    here = _here(self.kb, part.target, part.retrieval, served, state)
+                    if here is not None:
+                        out.update((here[1].get(c.entity_var), c.attr) for c in part.retrieval.controls())
             return frozenset(out)
         return frozenset()
 

@@ -78,6 +78,7 @@ class Chain:
     # several chains in one target whose core is a sum over them (a drone's two axes):
     # each chain's own part of the core at rest, its controls judged on that part alone
     parts: tuple[Chain, ...] = ()
+    several: bool = False  # the target reads the levels of several chains
 
     def graded(self, analysis: Analysis, choice: Choice) -> Choice:
         """The choice with ?umax the largest gain a full step of its control, either
@@ -176,7 +177,7 @@ def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: s
         part, part_functions = _as_function(kb, target, algebra.fold(algebra.substitute(own, mapping)), attr)
         part_target = _with_core(target, part, deeper.elements, deeper.taken, part_functions)
         parts.append(Chain(part_target, retrieve(kb, part_target, goal_text), rest_rates))
-    return Chain(rest, retrieve(kb, rest, goal_text), rest_rates, tuple(parts))
+    return Chain(rest, retrieve(kb, rest, goal_text), rest_rates, tuple(parts), len(chains) > 1)
 
 
 def _judged(target: Target, mapping: dict[str, ast.Expr], rates: set[str], levels: set[str], library) -> ast.Expr:
