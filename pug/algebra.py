@@ -445,6 +445,11 @@ def _decided(test: ast.Expr) -> bool | None:
     return None if value is None else bool(value)
 
 
+def constant_value(e: ast.Expr) -> object | None:
+    """The value of an expression that reads no variable (``(* 3 (max 0 1))``), or None."""
+    return _evaluated(e)
+
+
 def _evaluated(e: ast.Expr) -> object | None:
     """The value of an expression that reads no variable and calls only built-in
     functions and operators; None for any other (or one that faults)."""

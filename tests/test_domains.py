@@ -30,7 +30,12 @@ DOMAINS = sorted(HERE.glob("*.pug"))
 NAMES = [p.stem for p in DOMAINS]
 
 # domain -> what the learner on main lacks for it (the case of issue 9)
-LEARNER_GAPS: dict[str, str] = {}
+LEARNER_GAPS: dict[str, str] = {
+    "hill": "case 7, a chain whose rate a constant force pushes back (gravity on a funicular's speed): the "
+    "rest-point projection ignores drift on the driven rate, so near the station it judges a haul that "
+    "only just beats the slope as overshooting, its affordance falls to 0, the car slides back, and the "
+    "run circles 0.2-0.5 short of the station until its cycle limit (docs/learning.md section 7)",
+}
 
 
 # controls a correct run never sets, because they cannot help the goal: the heater

@@ -211,6 +211,15 @@ def open_floors(e: ast.Expr, functions: Mapping[str, ast.Function] | None = None
     match e:
         case ast.Call(op="max", args=args) if _floor(e):
             return open_floors(next(a for a in args if not algebra.is_constant(a)), functions)
+        case ast.Call(op="if", args=(test, then, other)) if _margin(test) is not None and (
+            shut := _shut_side(then, other)
+        ):
+            # a gate that opens at a step, (if (> ?g 0.2) (* 3 ?u) 0): its shut side, the
+            # constant, is graded by how far the test is from flipping, as a floor's is
+            margin = _margin(test)
+            if shut == "else":
+                return ast.Call("if", (test, open_floors(then, functions), ast.Call("+", (other, margin))))
+            return ast.Call("if", (test, ast.Call("-", (then, margin)), open_floors(other, functions)))
         case ast.Call(op=op, args=args) if op in functions and _gate(functions[op].body):
             fn = functions[op]
             args = tuple(open_floors(a, functions) for a in args)
@@ -223,6 +232,28 @@ def open_floors(e: ast.Expr, functions: Mapping[str, ast.Function] | None = None
                 tuple(ast.CondClause(open_floors(c.test, functions), open_floors(c.value, functions)) for c in cs)
             )
     return e
+
+
+def _shut_side(then: ast.Expr, other: ast.Expr) -> str | None:
+    """Which branch of an if is a gate's shut side: the constant one, or of two
+    constants the lesser ((if T 3 0) once the control is put in at full); None when
+    neither or the two are equal (no gate)."""
+    if algebra.is_constant(then) != algebra.is_constant(other):
+        return "else" if algebra.is_constant(other) else "then"
+    if algebra.is_constant(then):
+        a, b = algebra.constant_value(then), algebra.constant_value(other)
+        if isinstance(a, (int, float)) and isinstance(b, (int, float)) and a != b:
+            return "else" if b < a else "then"
+    return None
+
+
+def _margin(test: ast.Expr) -> ast.Expr | None:
+    """How far a comparison holds, (- a b) for (> a b) and (>= a b), (- b a) for (< a b)
+    and (<= a b): above 0 where it is true; None for any other test."""
+    if not (isinstance(test, ast.Call) and test.op in (">", ">=", "<", "<=") and len(test.args) == 2):
+        return None
+    a, b = test.args
+    return ast.Call("-", (a, b) if test.op in (">", ">=") else (b, a))
 
 
 def _floor(e: ast.Expr) -> bool:
