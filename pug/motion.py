@@ -157,6 +157,10 @@ class MotionPlanner:
         self._window: deque[float] = deque(maxlen=BLOCKED_HORIZONS * self.simulator.horizon + 1)  # summed veracities
         self._planned = 0  # cycles planned
         self._searched = -1  # the cycle of the last search
+        self._goals: list[Goal] = []  # the goals the last plan was made for (a detour's, during one)
+        self._harmless = False  # whether the plan just made was simulated this cycle with no harm
+        self._candidates: list[tuple] = []  # (value, set, trajectory) this cycle's search judged
+        self.vetoed: list[Intention] = []  # the last plan refused for predicted contact, else []
         self.detour: Goal | None = None  # pursued in the goal's place while progress is blocked
         self.tried: set[Goal] = set()  # detours reached or abandoned: never taken again
         self._cancelled = 0  # cycles in a row the plan returned drove controls that cancel
@@ -179,7 +183,11 @@ class MotionPlanner:
         return trajectory.utility + PROGRESS_WEIGHT * progress
 
     def plan(self, trees: list[GoalNode], state: BeliefState) -> list[Intention]:
+        self._harmless, self._candidates = False, []
         chosen = self._plan(trees, state)
+        self.vetoed = []
+        if not self._harmless:  # a plan simulated harmless this cycle cannot touch next step
+            chosen = self._veto(chosen, state)
         # a side holds while the plan has the side it kept and not the one over-ruled
         held = [s for s in self.sides if all(i in chosen for i in s.kept) and not any(i in chosen for i in s.over)]
         if self.on_side is not None:
@@ -193,7 +201,7 @@ class MotionPlanner:
 
     def _plan(self, trees: list[GoalNode], state: BeliefState) -> list[Intention]:
         trees = self._detour_trees(trees, state)
-        goals = [t.goal for t in trees]
+        goals = self._goals = [t.goal for t in trees]
         now = sum(g.veracity(state) for g in goals)
         if now > self._best + STALL:
             self._best, self._since_best = now, 0
@@ -207,6 +215,7 @@ class MotionPlanner:
                 if i not in base:
                     base.append(i)
         if not self._harm_possible(state):
+            self._harmless = True
             return base  # simulation could show no harm: no belief a negative motive values
         # an avoidance under way continues while it is predicted safe: switching back to
         # the bare task plan as soon as the danger leaves the horizon makes the robot
@@ -215,13 +224,15 @@ class MotionPlanner:
         if kept:
             t = self.simulator.rollout(state, kept, goals, self.threshold)
             if not t.negatives and not self._nowhere(kept, t, state, goals):
-                self.committed, self._expected = kept, None
+                self.committed, self._expected, self._harmless = kept, None, True
                 return kept
         trajectory = self.simulator.rollout(state, base, goals, self.threshold)
         if not trajectory.negatives:
             self.committed, self._expected, self._failed, self._skip = base, None, 0, 0
+            self._harmless = True
             return base
         if self._foresaw(state, base, goals):
+            self._harmless = True  # its rollout from here predicts no harm
             return self.committed
         if self._skip > 0 and base == self._searched_base and self.committed:
             # hopeless for now: every recent search failed; keep its best and search
@@ -233,6 +244,7 @@ class MotionPlanner:
         self.committed = self.search(trees, state, base, trajectory, goals)
         self._searched = self._planned
         self._expected = self._chosen
+        self._harmless = self._chosen is not None and not self._chosen.negatives
         # a search fails when it finds no harmless plan that moves, or when the world has
         # gone nowhere for a whole horizon: the progress its plans predicted did not come
         # true (a robot dithering against a wall), so searching every cycle buys nothing
@@ -405,6 +417,7 @@ class MotionPlanner:
                 break
             current, best = cand, value
         summed = current
+        self._candidates = seen
         current = self._unstall(current, seen, state, goals)
         chosen = self._chosen = next((t for _v, c, t in seen if c == current), None)
         self._clean = chosen is not None and not chosen.negatives and not self._nowhere(current, chosen, state, goals)
@@ -457,6 +470,42 @@ class MotionPlanner:
             return True
         now = sum(g.veracity(state) for g in goals)
         return sum(g.veracity(trajectory.states[-1]) for g in goals) <= now + STALL
+
+    def _veto(self, chosen: list[Intention], state: BeliefState) -> list[Intention]:
+        """Never command a contact that mental simulation sees one step ahead. Whatever
+        path chose the plan (kept, foreseen, searched, backed off), when its one-step
+        prediction holds a harm fully true that is not fully true now (every graded
+        harm of the rover kb reaches 1 exactly at contact), it gives way to the best
+        fallback that does not: the plan, or any candidate this cycle's search judged,
+        or either without the intentions driving one control (in the rover: keep the
+        turn and stand still, or keep the move and do not turn). The search may have
+        found every candidate making contact within a step or two (clutter seed 345,
+        cycle 228): the least bad of them is still a contact. With no fallback, no
+        intention runs (standing still changes nothing the agent controls) and the next
+        cycle searches afresh rather than keep or back off with the vetoed plan."""
+        if not self._touches(chosen, state):
+            return chosen
+        self.vetoed = chosen
+        fallbacks: list[list[Intention]] = []
+        for plan in [chosen, *(c for _v, c, _t in self._candidates)]:
+            keys = sorted({k for i in plan for k in self._signs(i)}, key=str)
+            for f in [plan, *([i for i in plan if key not in self._signs(i)] for key in keys)]:
+                if f and f != chosen and f not in fallbacks:
+                    fallbacks.append(f)
+        safe = [f for f in fallbacks if not self._touches(f, state)]
+        if not safe:
+            self.committed, self._expected, self._skip = [], None, 0
+            return []
+        goals = self._goals
+        return max(safe, key=lambda f: self.value(self.simulator.rollout(state, f, goals, self.threshold), goals))
+
+    def _touches(self, intentions: list[Intention], state: BeliefState) -> bool:
+        """Whether the plan's one-step prediction holds a harm fully true that is not now."""
+        step = self.simulator.rollout(state, intentions, self._goals, self.threshold, horizon=1)
+        now = {
+            b.key for name in self.simulator.valued for b in state.beliefs.get(name, {}).values() if b.veracity >= 1.0
+        }
+        return any(b.veracity >= 1.0 and b.key not in now for _s, b in step.negatives)
 
     @staticmethod
     def _contact(trajectory: Trajectory) -> bool:

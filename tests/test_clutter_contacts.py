@@ -74,8 +74,9 @@ def test_a_robot_at_the_edge_is_held_there_and_can_turn_away():
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [303, 437, 582])
 def test_no_contact_beside_the_world_edge(seed):
-    """Each slid along an edge into an obstacle beside it (303 twice). They still fail
-    (held at the edge the knowledge cannot see: stuck), but never touch."""
+    """Each slid along an edge into an obstacle beside it on e0fa9bd (303 twice); held
+    at the edge instead, and with the edges now known (test_clutter_edges.py), they
+    never touch."""
     row = run_instance(Spec(CLUTTER, seed=seed), 0)
     assert row["collisions"] == 0, row
     assert row["min_clearance"] >= 0.05, row

@@ -10,8 +10,8 @@ Each step, per robot:
 
 1. the commanded ^move-rate (clamped to +-0.1, and to the fuel left) moves the robot
    along its heading, cut short where the robot meets the world's edge (it stops
-   there on the line of its heading; it does not slide along the edge, which the
-   knowledge base cannot predict);
+   there on the line of its heading; it does not slide along the edge, where the
+   knowledge base predicts nothing);
 2. a move that would make the robot overlap an object more than it already does is
    refused (the robot stays put). Touching an *obstacle* this way is a collision,
    reported once per contact: it is reported again only after a step without contact.
@@ -21,9 +21,11 @@ Each step, per robot:
    decreases by it, so every object's ^angle changes by -t.
 
 Step 1 then 4 is exactly what the rover knowledge base's processes predict
-(move-wrt-object with *dd and *da, then turn-wrt-object), away from edges and objects;
-at an edge or an object the move is cut short or refused, so the robot never leaves
-the line they predict (mental simulation sees every contact the world can make).
+(move-wrt-object with *dd and *da, then turn-wrt-object; move-wrt-edge and
+turn-wrt-edge for the edges), away from edges and objects; at an edge or an object the
+move is cut short or refused, so the robot never leaves the line they predict, and the
+kb's robot-beyond-edge and robot-penetrating say where that happens (mental simulation
+sees every contact the world can make).
 
 `history` holds the ground truth (`truth()`) before the first step and after each one,
 so `history[k]` is the state the agent saw on cycle k; plots are drawn from it.
@@ -45,6 +47,8 @@ ROBOT_RADIUS = 0.15
 OBJECT_RADIUS = 0.4
 FUEL = 50.0
 FUEL_EPSILON = 1e-9
+EDGES = {"east": 0.0, "north": 90.0, "west": 180.0, "south": -90.0}  # edge -> bearing of its outward normal
+EDGE_RANGE = 1.5  # an edge is perceived while the robot's centre is this near its line
 GEOMETRY = ("x", "y", "heading")  # ground truth the robot does not perceive of itself
 _ROBOT_FLOATS = ("fuel", "move-rate", "turn-rate", "radius")
 
@@ -84,6 +88,9 @@ class Rover2D:
             if robot is not None:
                 row["distance"], row["angle"] = egocentric(robot, o)
             objects.setdefault(o["_etype"], []).append(row)
+        if robot is not None:
+            edges = [{"id": ident, **edge_percept(robot, ident)} for ident in EDGES]
+            objects["edge"] = [e for e in edges if e["distance"] <= EDGE_RANGE]
         return {"robot": robots, **objects}
 
     # ------------------------------------------------------------ action
@@ -142,6 +149,17 @@ def egocentric(robot: dict, obj: dict) -> tuple[float, float]:
     return math.hypot(dx, dy), wrap180(robot["heading"] - bearing)
 
 
+def edge_percept(robot: dict, edge: str) -> dict[str, float]:
+    """An edge of the world seen from the robot: ^distance from the robot's centre to
+    the edge's line, and ^angle of the way out through it (its outward normal), in
+    degrees, positive to the robot's right, as for objects. Moving m forward changes
+    the distance by -m cos(angle); a turn changes the angle by -t and moving leaves it."""
+    bearing = EDGES[edge]
+    pos = robot["x"] if bearing in (0.0, 180.0) else robot["y"]
+    distance = SIZE - pos if bearing in (0.0, 90.0) else pos
+    return {"distance": distance, "angle": wrap180(robot["heading"] - bearing)}
+
+
 def wrap180(a: float) -> float:
     """An angle in degrees brought into (-180, 180]."""
     r = math.fmod(a + 180.0, 360.0)
@@ -152,9 +170,10 @@ def wrap180(a: float) -> float:
 
 def _along_heading(robot: dict, m: float) -> tuple[float, float]:
     """Where a move of m along the robot's heading ends: cut short where the robot
-    meets the world's edge, never slid along it. The knowledge has no edges; a move
-    cut short lies on the line it predicts, while a slide goes where nothing predicts
-    (clutter seeds 303, 437 and 582 slid into an obstacle beside the edge)."""
+    meets the world's edge, never slid along it. A move cut short lies on the line the
+    knowledge predicts (which says, through the perceived edges, where it is cut),
+    while a slide goes where nothing predicts (clutter seeds 303, 437 and 582 slid into
+    an obstacle beside the edge on e0fa9bd)."""
     h = math.radians(robot["heading"])
     lo, hi = robot["radius"], SIZE - robot["radius"]
     f = 1.0  # the share of the move that stays inside
