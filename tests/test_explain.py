@@ -321,8 +321,9 @@ def test_watch_levels(pug_cli):
 
 
 def test_collisions_are_in_the_story(pug_cli, write):
-    """A robot driven straight into an obstacle with no way to avoid it."""
-    obstacle = "(object ^id O1 ^type obstacle ^x 3.0 ^y 5.0 ^radius 0.3)"
+    """A robot started touching an obstacle and driven on into it (the motion planner
+    vetoes only a contact it would newly make; this one is there from the start)."""
+    obstacle = "(object ^id O1 ^type obstacle ^x 2.44 ^y 5.0 ^radius 0.3)"
     scenario = straight_at(
         write, "drive", obstacle + " (object ^id O2 ^type target ^x 6.0 ^y 5.0 ^radius 0.4)", "(R1 O2)"
     )
