@@ -172,15 +172,16 @@ class Agent:
         if detour is not None:
             roots.add(detour.predicate)
         read: set[str] = set()
-        todo = [n for n in roots if n in kb.concepts]
-        while todo:
-            name = todo.pop()
-            if name in read:
-                continue
-            read.add(name)
-            todo.extend(self.inference.by_name[name].depends)
-            for skill in (*kb.skills_for(name, False), *kb.skills_for(name, True)):
-                todo.extend(t for c in skill.conditions if (t := scope.condition_pattern(c).type) in kb.concepts)
+        frontier = roots
+        while frontier:  # the concepts' closure, then the conditions of the skills serving them
+            read |= self.inference.needed_for(frontier)
+            frontier = {
+                t
+                for name in read
+                for skill in (*kb.skills_for(name, False), *kb.skills_for(name, True))
+                for c in skill.conditions
+                if (t := scope.condition_pattern(c).type) in kb.concepts
+            } - read
         out = self._demands[detour] = None if read >= set(kb.concepts) else frozenset(read)
         return out
 
