@@ -101,6 +101,46 @@ def test_the_projection_never_stops_short_of_a_braking_run(v, x):
     assert pos <= projected + 1e-9
 
 
+DOCKED = Goal("docked", ("C1", "S1"))
+GRAVITY = 0.01  # hill.pug's gravity, off the car's speed every cycle
+
+
+@settings(max_examples=200, deadline=None, derandomize=True, database=None)
+@given(v=st.floats(0.0, 0.03), x=st.floats(2.0, 2.8))
+def test_a_constant_force_against_the_rate_brakes_it_in_the_projection(v, x):
+    """A funicular car running up its hill near the station is braked by gravity as
+    well as by the projection's own (there far weaker) deceleration: the rest point it
+    projects lies no nearer than where that braking stops the car, step by step, and
+    no more than twice as far (ignoring gravity it lay many times farther, so a haul
+    that only just beat the slope was judged as overshooting)."""
+    kb, _target, chain = chain_of("hill", DOCKED)
+    assert dict(chain.rates) == {"v": 0.0}
+    _fn, rest = rest_function(kb, chain)
+    station = 3.0  # the rest point stays short of it here, so the core reads it linearly
+    projected = station - 4.0 * (1.0 - rest(p=station, v=v, x=x))
+    error = abs(station - x) / 4.0
+    decel = SHARE * 0.1 * max(0.01, error) + GRAVITY
+    pos, vel = x, v
+    for _ in range(100_000):
+        if vel <= 0.0:
+            break
+        pos, vel = pos + vel, max(0.0, vel - decel)
+    assert pos <= projected + 1e-9
+    assert projected - x <= 2.0 * (pos - x) + 1e-9
+
+
+@settings(max_examples=100, deadline=None, derandomize=True, database=None)
+@given(v=st.floats(-0.5, -0.001), less=st.floats(0.1, 0.9), x=st.floats(2.5, 3.0))
+def test_a_slide_the_force_outruns_is_judged_by_how_fast_it_slides(v, less, x):
+    """Near the station the projection's braking is weaker than gravity: a car sliding
+    back is never brought to rest there, so its rest point is behind it, and the
+    slower it slides the better, the progress a haul that slows the slide shows."""
+    kb, _target, chain = chain_of("hill", DOCKED)
+    _fn, rest = rest_function(kb, chain)
+    assert rest(p=3.0, v=v, x=x) < rest(p=3.0, v=0.0, x=x - 1.0)
+    assert rest(p=3.0, v=v * less, x=x) > rest(p=3.0, v=v, x=x)
+
+
 def test_a_chain_three_deep_brings_both_rates_to_rest():
     """control -> acceleration -> speed -> height (hover.pug): the projection reaches
     through the speed, which only drift drives, to the acceleration the winch drives;

@@ -30,12 +30,7 @@ DOMAINS = sorted(HERE.glob("*.pug"))
 NAMES = [p.stem for p in DOMAINS]
 
 # domain -> what the learner on main lacks for it (the case of issue 9)
-LEARNER_GAPS: dict[str, str] = {
-    "hill": "case 7, a chain whose rate a constant force pushes back (gravity on a funicular's speed): the "
-    "rest-point projection ignores drift on the driven rate, so near the station it judges a haul that "
-    "only just beats the slope as overshooting, its affordance falls to 0, the car slides back, and the "
-    "run circles 0.2-0.5 short of the station until its cycle limit (docs/learning.md section 7)",
-}
+LEARNER_GAPS: dict[str, str] = {}
 
 
 # controls a correct run never sets, because they cannot help the goal: the heater
@@ -91,6 +86,7 @@ STOPS: dict[str, tuple[str, str, str, str, float]] = {
     "tram": ("T1", "x", "P1", "x", 0.1),
     "conveyor-belt": ("P1", "x", "K1", "x", 0.05),
     "helipad": ("H1", "x", "P1", "x", 0.04),
+    "hill": ("C1", "x", "S1", "x", 0.2),
 }
 
 # chains that reach the goal but not without passing the mark (docs/learning.md §7)

@@ -30,6 +30,10 @@ only holds the rest point where it is (its rate of change is v (2 - 1 / share)),
 coasting and rounding push it past the mark; at a quarter a braking step pulls it back.
 A driven rate's own drag (``(* -0.1 ?s)``, slope -k) brakes too: the ramp's
 deceleration is a + k |R - R0| / 2, exact for braking alone and for drag alone. A
+constant force on it (gravity's -0.01 on a car's speed: the world's increment on the
+rate at its rest, controls at 0) adds its component toward the rest, so it brakes a
+car running up and hinders one sliding back (where it beats the braking, the rate never
+rests); at the rest the chain is taken held there by a control balancing it. A
 level whose increment reads the level itself linearly, with slope -1 <= s < 0 (a
 bulb's brightness following its dimmer), needs no braking: held at any rate it comes
 to rest where its increment vanishes, L_rest = L + g'/(-s), the rates as they are.
@@ -123,6 +127,7 @@ def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: s
     ahead, deeper, open_ = target, retrieval, dict(levels)
     strength: dict[str, list[ast.Expr]] = {}  # driven rate -> each control's full step on it
     friction: dict[str, float] = {}  # driven rate -> the share of it its own drift takes off a step
+    push: dict[str, float] = {}  # driven rate -> the world's own increment on it at its rest, controls at 0
     gates = _gate_spans(kb, library)
     for _depth in range(MAX_DEPTH):
         ahead = lookahead(ahead, deeper.elements, {v: [g] for v, g in open_.items()}, deeper.taken)
@@ -139,6 +144,7 @@ def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: s
             if _gains(deeper, rate):
                 rest = _root(algebra.unclipped(increments[path[-2]]), rate, library)
                 friction[rate] = _friction(deeper, rate, rest, library)
+                push[rate] = _push(deeper, rate, rest, library)
                 for step in _gains(deeper, rate):
                     opened = _opened(step, deeper, gates, library)
                     if opened not in strength.setdefault(rate, []):
@@ -163,7 +169,7 @@ def settle(kb: KnowledgeBase, target: Target, retrieval: Retrieval, goal_text: s
             at_rest[rate] = ast.Num(_root(algebra.unclipped(increments[upper]), rate, library))
     mapping: dict[str, ast.Expr] = {**at_rest, **lags}
     if chains:
-        projected = _braked(target, chains, increments, at_rest, strength, friction, library)
+        projected = _braked(target, chains, increments, at_rest, strength, friction, push, library)
         if projected is None:
             return None
         mapping.update(projected)
@@ -213,7 +219,7 @@ def _at_horizon(kb: KnowledgeBase, target: Target) -> bool:
     return reads_rest_point(kb, target.concept)
 
 
-def _braked(target, chains, increments, at_rest, strength, friction, library) -> dict[str, ast.Expr] | None:
+def _braked(target, chains, increments, at_rest, strength, friction, push, library) -> dict[str, ast.Expr] | None:
     """Each level -> where it stops when the rates of its chain are brought to rest one
     by one, the one the control drives first (the module's docstring)."""
     errors = _errors(target, chains, at_rest, library)
@@ -257,12 +263,24 @@ def _braked(target, chains, increments, at_rest, strength, friction, library) ->
             start = state[rate]
             left = ast.Call("abs", (ast.Call("-", (start, r0)) if r0.value else start,))
             a, b = times[rate]
-            if friction.get(rate):
+            if friction.get(rate) or push.get(rate):
                 # the driven rate's own drag brakes too: at the phase's mean rate, so
                 # exact both for braking alone and for drag alone (coasting to rest)
-                time = ast.Call(
-                    "/", (left, ast.Call("+", (decel, ast.Call("*", (ast.Num(0.5 * friction[rate]), left)))))
-                )
+                brake = decel
+                if friction.get(rate):
+                    brake = ast.Call("+", (decel, ast.Call("*", (ast.Num(0.5 * friction[rate]), left))))
+                if push.get(rate):
+                    # a constant force on the rate (gravity on a car's speed) brakes a
+                    # rate moving against it and hinders one moving with it; where it
+                    # beats the braking the rate never comes to rest (module docstring)
+                    along = ast.Cond(
+                        (
+                            ast.CondClause(ast.Call(">", (start, r0)), ast.Num(-push[rate])),
+                            ast.CondClause(ast.Sym("t"), ast.Num(push[rate])),
+                        )
+                    )
+                    brake = ast.Call("max", (ast.Num(NO_BRAKE), ast.Call("+", (brake, along))))
+                time = ast.Call("/", (left, brake))
             elif b == 1.0:
                 time = ast.Call("*", (a, left))
             else:
@@ -407,6 +425,21 @@ def _friction(retrieval: Retrieval, rate: str, rest: float, library: FunctionLib
     if found is None or found.slope is None or found.root != rest or not -1.0 <= found.slope < 0.0:
         return 0.0
     return -found.slope
+
+
+def _push(retrieval: Retrieval, rate: str, rest: float, library: FunctionLibrary) -> float:
+    """The world's own increment on a driven rate at its rest value, every control at 0
+    (gravity's ``-0.01`` on a funicular's speed): what the rate does where the chain
+    would rest unless a control holds it. 0 where that is no constant (it reads
+    something but the rate) or vanishes (a drag toward the rest, `_friction`)."""
+    terms = []
+    for inst in retrieval.instances:
+        zero = {cvar: ast.Num(0.0) for cvar, _c in inst.controls}
+        terms += [algebra.substitute(d, {**zero, rate: ast.Num(rest)}) for v, d in inst.increments if v == rate]
+    if not terms:
+        return 0.0
+    found = algebra.fold(ast.Call("+", tuple(terms)) if len(terms) > 1 else terms[0])
+    return float(found.value) if isinstance(found, ast.Num) and abs(found.value) > FLOOR * FLOOR else 0.0
 
 
 def _drift(retrieval: Retrieval, var: str) -> ast.Expr | None:
