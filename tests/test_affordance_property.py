@@ -61,12 +61,7 @@ TINY = 1e-6  # an affordance this small cannot promise a rise that rounding woul
 
 # domains the learner solves whose learned skills break the promise (the examples are
 # the same in an editable checkout and a plain install, tests/conftest.py)
-PROPERTY_GAPS: dict[str, str] = {
-    "coldframe": "case 6, a graded process condition against drift: the world weighs the cable's heat by "
-    "(not (lid-open ...)), 1 - prop, but the affordance's ?next counts the whole term and takes the "
-    "condition only as a minimum beside it, so with the lid nearly open the affordance is above 0 while "
-    "the weighed heat is less than the night's loss (docs/learning.md section 7)",
-}
+PROPERTY_GAPS: dict[str, str] = {}
 
 
 @dataclass

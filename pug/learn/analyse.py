@@ -87,6 +87,9 @@ def gains(target: Target, retrieval: Retrieval, control: Control, sign: float) -
             ctl = {v: (value if c == control and value is not None else ast.Num(0.0)) for v, c in inst.controls}
             driven |= inst.drives(control)
             for var, delta in inst.increments:
+                if inst.weight is not None and inst.drives(control):
+                    # the world weighs the term by the process's conditions (a lid half open)
+                    delta = ast.Call("*", (delta, inst.weight))
                 mapping.setdefault(var, []).append(algebra.fold(algebra.substitute(delta, ctl)))
         nxt = {v: algebra.fold(ast.Call("+", (ast.Var(v), *ds))) for v, ds in mapping.items()}
         return algebra.substitute(target.core, nxt), driven

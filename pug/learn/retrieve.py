@@ -18,7 +18,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from pug import algebra
-from pug.learn.target import LearningFailure, Target, fresh
+from pug.learn.target import LearningFailure, Target, conditions_weight, fresh
 from pug.memory import KnowledgeBase
 from pug.syntax import ast
 
@@ -42,6 +42,9 @@ class Instance:
     controls: tuple[tuple[str, Control], ...]  # control variable in the increments -> control
     conditions: tuple[ast.Condition, ...]
     uses: tuple[int, ...] = ()  # the merged elements this unification stands on
+    # a controlled process's graded :conditions as one veracity over the merged
+    # elements: the world weighs its increments by it, so ?next does (docs/learning.md)
+    weight: ast.Expr | None = None
 
     def drives(self, control: Control) -> bool:
         return any(c == control for _v, c in self.controls)
@@ -104,7 +107,18 @@ def retrieve(kb: KnowledgeBase, target: Target, goal_text: str) -> Retrieval:
     if not instances:
         attrs = ", ".join(sorted({f"^{attr} of {target.elements[i].type}" for _v, i, attr in target.reads}))
         raise LearningFailure(f"{goal_text}: no process changes {attrs} (read by '{target.name}')")
+    instances = [_weighed(kb, inst, elements) for inst in instances]
     return Retrieval(elements.patterns(), tuple(instances), frozenset(elements.taken))
+
+
+def _weighed(kb: KnowledgeBase, inst: Instance, elements: _Elements) -> Instance:
+    """The instance of a process a control drives with its :conditions' veracity as
+    its weight, the elements gaining the slots it reads (the lid's ^prop). A drift
+    process's term is in or out as its conditions hold when learning (docs/learning.md)."""
+    if not inst.controls or not inst.conditions:
+        return inst
+    weight = conditions_weight(kb, inst.conditions, elements.items, elements.taken)
+    return inst if weight is None else dataclasses.replace(inst, weight=weight)
 
 
 def _unify(

@@ -307,8 +307,29 @@ def _as_functions(kb: KnowledgeBase, name: str, core: ast.Expr, veracity: ast.Ex
     return calls[0], calls[1], tuple(new)
 
 
+def conditions_weight(kb: KnowledgeBase, conditions, items: list, taken: set) -> ast.Expr | None:
+    """The veracity of a process's :conditions, their conjunction, as one expression
+    over the elements `items` (which gain the slots it reads): what the world weighs
+    the process's increments by (`state.CProcess.increments`). Each condition's clipped
+    veracity is written out, not named by a function, since no learned form defines
+    it. None when no condition has a veracity to read (percepts, crisp beliefs, or a
+    condition on entities beyond `items`: it holds, or not, as a gate)."""
+    parts, _functions = _conditions_veracity(kb, conditions, {}, items, taken, (), inline=True)
+    if not parts:
+        return None
+    return parts[0] if len(parts) == 1 else ast.Call("min", tuple(parts))
+
+
 def _conditions_veracity(
-    kb: KnowledgeBase, conditions, names: dict, items: list, taken: set, seen: tuple, *, graded: bool = False
+    kb: KnowledgeBase,
+    conditions,
+    names: dict,
+    items: list,
+    taken: set,
+    seen: tuple,
+    *,
+    graded: bool = False,
+    inline: bool = False,
 ):
     """The veracities of a concept's :conditions as expressions over the target's
     elements `items` (type, attribute -> value), which gain the slots they read
@@ -316,8 +337,8 @@ def _conditions_veracity(
     target's. A condition whose entities are not the target's own elements (it would
     need a join of its own) or that is a percept pattern is left out: it holds, or
     not, whenever the belief does. `graded`: each condition's graded core instead of
-    its clipped veracity (a negated condition's is 1 - core). Returns (expressions,
-    new functions)."""
+    its clipped veracity (a negated condition's is 1 - core). `inline`: the clipped
+    veracity written out, with no new function. Returns (expressions, new functions)."""
     parts: list[ast.Expr] = []
     functions: list[ast.Function] = []
     for cond in conditions:
@@ -331,12 +352,16 @@ def _conditions_veracity(
         if mine is None:
             continue
         own: list[ast.Expr] = []
-        if cc.veracity is not None:
+        if cc.veracity is not None and inline:
+            own.append(algebra.substitute(algebra.clip01(algebra.inline_binds(cc.veracity, cc.binds)), mine))
+        elif cc.veracity is not None:
             full = algebra.inline_binds(cc.veracity, cc.binds)
             core, v, new = _as_functions(kb, cc.name, algebra.graded_core(full, kb.functions), algebra.clip01(full))
             own.append(algebra.substitute(core if graded else v, mine))
             functions += [f for f in new if graded or f.name.endswith("-v")]
-        deeper, new = _conditions_veracity(kb, cc.conditions, mine, trial, taken, (*seen, cc.name), graded=graded)
+        deeper, new = _conditions_veracity(
+            kb, cc.conditions, mine, trial, taken, (*seen, cc.name), graded=graded, inline=inline
+        )
         own += deeper
         functions += new
         if not own:
