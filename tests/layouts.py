@@ -95,6 +95,25 @@ def at_first_search():
     return agent, planner, state, agent.task.plan(agent.goals, state, agent.threshold)
 
 
+def make_searches_fail(monkeypatch, planner) -> list:
+    """Every search of `planner` finds nothing harmless that moves, and no kept plan
+    stays valid; the back-off counters start from zero. Returns the list that gets
+    one entry per search, to count them."""
+    searched: list = []
+    search = planner.search
+
+    def failing(*args):
+        searched.append(1)
+        out = search(*args)
+        planner._clean = False
+        return out
+
+    monkeypatch.setattr(planner, "search", failing)
+    monkeypatch.setattr(planner, "_still_valid", lambda *args: [])
+    planner._failed = planner._skip = 0
+    return searched
+
+
 def run_learning(text: str, folder: Path, name: str):
     """Write a rover scenario (text with {rover} for the bundled kb), run it learning
     from scratch with a trace: (result, trace path, trace records)."""

@@ -93,12 +93,18 @@ def test_the_projection_never_stops_short_of_a_braking_run(v, x):
     projected = far - 4.0 * (1.0 - rest(p=far, v=v, x=x))
     error = 1.0 - max(0.0, min(1.0, 1.0 - abs(far - x) / 4.0))
     decel = SHARE * 0.1 * max(0.01, error)
+    pos = coasted(x, v, decel)
+    assert pos <= projected + 1e-9
+
+
+def coasted(x: float, v: float, decel: float) -> float:
+    """Where a body at x moving at v stops, braked by decel every step."""
     pos, vel = x, v
     for _ in range(100_000):
         if vel <= 0.0:
             break
         pos, vel = pos + vel, max(0.0, vel - decel)
-    assert pos <= projected + 1e-9
+    return pos
 
 
 DOCKED = Goal("docked", ("C1", "S1"))
@@ -120,11 +126,7 @@ def test_a_constant_force_against_the_rate_brakes_it_in_the_projection(v, x):
     projected = station - 4.0 * (1.0 - rest(p=station, v=v, x=x))
     error = abs(station - x) / 4.0
     decel = SHARE * 0.1 * max(0.01, error) + GRAVITY
-    pos, vel = x, v
-    for _ in range(100_000):
-        if vel <= 0.0:
-            break
-        pos, vel = pos + vel, max(0.0, vel - decel)
+    pos = coasted(x, v, decel)
     assert pos <= projected + 1e-9
     assert projected - x <= 2.0 * (pos - x) + 1e-9
 

@@ -9,7 +9,7 @@ import math
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from layouts import at_first_search, min_clearance, run_learning
+from layouts import at_first_search, make_searches_fail, min_clearance, run_learning
 
 from pug.beliefs import Inference
 from pug.session import bundled
@@ -94,16 +94,7 @@ def test_blocked_progress_takes_a_detour_and_a_rebuild_keeps_it(monkeypatch):
     from pug import motion
 
     agent, planner, state, trees = at_first_search()
-    search = planner.search
-
-    def failing(*args):
-        out = search(*args)
-        planner._clean = False
-        return out
-
-    monkeypatch.setattr(planner, "search", failing)
-    monkeypatch.setattr(planner, "_still_valid", lambda *args: [])
-    planner._failed = planner._skip = 0
+    make_searches_fail(monkeypatch, planner)
     chosen = []
     choose = planner._choose_detour
     monkeypatch.setattr(planner, "_choose_detour", lambda *a: chosen.append(choose(*a)) or chosen[-1])

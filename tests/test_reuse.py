@@ -4,7 +4,7 @@ predicted reuses that trajectory, shifted by a step, and equals a fresh one."""
 from __future__ import annotations
 
 import pytest
-from layouts import at_first_search
+from layouts import at_first_search, make_searches_fail
 
 from pug.session import bundled, make_session
 from pug.simulate import Simulator
@@ -53,18 +53,7 @@ def test_searches_back_off_while_they_keep_failing(monkeypatch):
     from pug import motion
 
     _agent, planner, state, trees = at_first_search()
-    searched = []
-    search = planner.search
-
-    def failing(*args):  # every search finds nothing harmless that moves
-        searched.append(1)
-        out = search(*args)
-        planner._clean = False
-        return out
-
-    monkeypatch.setattr(planner, "search", failing)
-    monkeypatch.setattr(planner, "_still_valid", lambda *args: [])
-    planner._failed = planner._skip = 0
+    searched = make_searches_fail(monkeypatch, planner)
     for _ in range(20):
         planner.plan(trees, state)
     # 8 failures, then searches 1, 2 and 4 cycles apart (skipped cycles keep the plan)
