@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import pytest
@@ -466,3 +467,44 @@ def test_the_run_tells_a_drift_balance_and_nothing_else(tmp_path, monkeypatch):
     Path("dry.pug").write_text(AQUARIUM.replace("(* -0.01 (- ?c 18.0))", "0.0").replace("0.4 ?p", "0.0004 ?p"))
     r = CliRunner().invoke(main, ["learn", "dry.pug"])
     assert r.exit_code == 1 and told not in r.output  # too weak, but nothing pulls back
+
+
+# A kiln held in a band round 9 while it loses heat; the burner's gas flows only as far
+# as a valve a crank opens (a gate at 0 at the start).
+KILN = """
+(control burner ^flame :max 1.0)
+(control valve ^crank :max 1.0)
+(concept (fired ^id ?k)
+  :elements ((kiln ^id ?k ^heat ?h))
+  :veracity (max 0.0 (- 1.0 (/ (abs (- ?h 9.0)) 4.0))))
+(process (cooling ?k)
+  :elements ((kiln ^id ?k ^heat ?h))
+  :changes ((kiln ^id ?k ^heat (* -0.01 ?h))))
+(process (burning ?b ?k)
+  :elements ((burner ^id ?b ^flame ?u ^kiln ?k ^valve ?v) (valve ^id ?v ^open ?o) (kiln ^id ?k ^heat ?h))
+  :changes ((kiln ^id ?k ^heat (* 3.0 ?o ?u))))
+(process (cranking ?v)
+  :elements ((valve ^id ?v ^crank ?c ^open ?o))
+  :changes ((valve ^id ?v ^open (max (- 0.0 ?o) (min (- 1.0 ?o) (* 0.1 ?c))))))
+(motive (fired ^id ?k) :function 1.0 :type achievement)
+(scenario firing
+  :world process
+  :entities ((burner ^id B1 ^kiln K1 ^valve V1) (valve ^id V1 ^open 0.0) (kiln ^id K1 ^heat 2.0))
+  :goals ((fired ^id K1))
+  :max-cycles 400)
+"""
+
+
+def test_a_drift_balance_that_jitters_in_a_band_is_told_too(tmp_path, monkeypatch):
+    """The kiln's flame skill stops and restarts every few cycles at the balance, so its
+    goal jitters between about 0.95 and 0.97 and never holds one value: it is told all the
+    same, with the band; with a threshold inside the band the goal is reached and
+    nothing is told."""
+    monkeypatch.chdir(tmp_path)
+    Path("kiln.pug").write_text(KILN)
+    r = CliRunner().invoke(main, ["learn", "kiln.pug", "-o", "learned.pug"])
+    assert r.exit_code == 1 and "only balance that drift" in r.output
+    assert re.search(r"\(fired \^id K1\) held at 0\.97\d < 0\.99 \(jittering down to 0\.9[45]\d\)", r.output)
+    Path("lower.pug").write_text(KILN.replace(":max-cycles 400)", ":max-cycles 400 :threshold 0.95)"))
+    r = CliRunner().invoke(main, ["learn", "lower.pug", "-o", "lower-learned.pug"])
+    assert r.exit_code == 0 and "only balance that drift" not in r.output
