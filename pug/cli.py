@@ -78,7 +78,17 @@ BUNDLED = (("kb", "kb", ""), ("scenario", "scenarios", ""), ("family", "scenario
 
 
 def _execute(
-    scenario, kb_paths, trace_path, plot_path, no_learn, max_cycles, quiet, verbose, story_to=None, on_fault=None
+    scenario,
+    kb_paths,
+    trace_path,
+    plot_path,
+    no_learn,
+    max_cycles,
+    quiet,
+    verbose,
+    story_to=None,
+    on_fault=None,
+    before_run=None,
 ):
     from pug.report import Reporter, make_console
     from pug.session import DEFAULT_SCENARIO, bundled, make_session
@@ -113,6 +123,8 @@ def _execute(
         session = make_session(
             path, kb_paths, learn=not no_learn, max_cycles=max_cycles, bus=bus, scenario_name=scenario_name
         )
+        if before_run is not None:  # e.g. learn's refusal of its -o, once what the run loads is known
+            before_run(session)
         last: deque = deque(maxlen=WINDOW)  # the run's last cycles, for the diagnosis after it
         try:
             while session.agent.result is None:
@@ -171,6 +183,7 @@ def learn(scenario, output, force, kb_paths, trace_path, plot_path, no_learn, ma
     2 bad input or usage.
     """
     from pug.learn import learned_source, write_learned
+    from pug.learn.output import refuse_unwritten
 
     if no_learn:
         raise click.UsageError("pug learn always learns; to run without learning, use pug run --no-learn")
@@ -187,8 +200,19 @@ def learn(scenario, output, force, kb_paths, trace_path, plot_path, no_learn, ma
             return None  # e.g. a hand-written OUTPUT: left alone, the fault shown with its own text
 
     fault = keep_learned if output else None
+    check = (lambda session: refuse_unwritten(session, Path(output), force=force)) if output else None
     session, result = _execute(
-        scenario, kb_paths, trace_path, plot_path, False, max_cycles, quiet, verbose, story, on_fault=fault
+        scenario,
+        kb_paths,
+        trace_path,
+        plot_path,
+        False,
+        max_cycles,
+        quiet,
+        verbose,
+        story,
+        on_fault=fault,
+        before_run=check,
     )
     if output:
         write_learned(session, Path(output), force=force)

@@ -147,12 +147,19 @@ def test_learned_file_checks_and_reruns_the_same_trajectory_without_learning(tmp
 
 
 def test_learn_refuses_to_overwrite_a_hand_written_file(tmp_path, monkeypatch):
+    """...and refuses before the run, not after it: the trace holds no cycle."""
     monkeypatch.chdir(tmp_path)
     Path("mine.pug").write_text("; my own knowledge\n")
-    r = CliRunner().invoke(main, ["learn", str(SCENARIOS / "approach.pug"), "-o", "mine.pug", "-q"])
+    r = CliRunner().invoke(
+        main, ["learn", str(SCENARIOS / "approach.pug"), "-o", "mine.pug", "-q", "--trace", "t.jsonl"]
+    )
     assert r.exit_code == 2
     assert "mine.pug:1:1: error: refusing to overwrite" in r.output and "--force replaces it" in r.output
     assert Path("mine.pug").read_text() == "; my own knowledge\n"
+    records = (
+        [json.loads(line) for line in Path("t.jsonl").read_text().splitlines()] if Path("t.jsonl").exists() else []
+    )
+    assert not [x for x in records if x["type"] == "cycle"]
 
 
 def test_learn_onto_a_loaded_file_says_force_merges(tmp_path, monkeypatch):

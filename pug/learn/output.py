@@ -89,6 +89,29 @@ def _reached(path: Path, seen: set[Path] | None = None) -> set[Path]:
     return seen
 
 
+def refuse_unwritten(session, path: Path, *, force: bool = False) -> None:
+    """Raise unless `path` may take the learned text: it is absent, pug learn wrote it,
+    or `force` is set. Called once before the run, so a refusal does not cost a run, and
+    again by `write_learned`."""
+    path = Path(path)
+    if not path.exists() or force:
+        return
+    try:
+        head = path.read_text(encoding="utf-8", errors="replace").splitlines()[:1]
+    except OSError:
+        head = []
+    if head != [HEADER]:
+        loaded = _loaded_text(session.kb, path.resolve()) is not None
+        # say what --force would do: a loaded file is merged into, never replaced
+        what = (
+            "refusing to write into a file that pug learn did not write (--force merges the learned "
+            "forms into it, after its own text, which is kept whole)"
+            if loaded
+            else "refusing to overwrite a file that pug learn did not write (--force replaces it)"
+        )
+        raise PugError(Span(str(path), 1, 1), what)
+
+
 def write_learned(session, path: Path, *, force: bool = False) -> tuple[str, dict[str, int]]:
     """Write atomically; refuse to write a file pug did not write, unless forced (then a
     file the run loaded is merged into, `learned_text`, and any other replaced).
@@ -96,21 +119,7 @@ def write_learned(session, path: Path, *, force: bool = False) -> tuple[str, dic
     from pug.fmt import write_atomic
 
     path = Path(path)
-    if path.exists() and not force:
-        try:
-            head = path.read_text(encoding="utf-8", errors="replace").splitlines()[:1]
-        except OSError:
-            head = []
-        if head != [HEADER]:
-            loaded = _loaded_text(session.kb, path.resolve()) is not None
-            # say what --force would do: a loaded file is merged into, never replaced
-            what = (
-                "refusing to write into a file that pug learn did not write (--force merges the learned "
-                "forms into it, after its own text, which is kept whole)"
-                if loaded
-                else "refusing to overwrite a file that pug learn did not write (--force replaces it)"
-            )
-            raise PugError(Span(str(path), 1, 1), what)
+    refuse_unwritten(session, path, force=force)
     text, starts = learned_text(session, path)
     try:
         write_atomic(path, text)
