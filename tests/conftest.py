@@ -42,7 +42,7 @@ settings.register_profile("stable", derandomize=True, database=None, print_blob=
 settings.register_profile("explore", derandomize=False, print_blob=True)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "stable"))
 
-FAMILY_STARTS = 40  # random starts per family in the slow suite (--family-starts)
+FAMILY_STARTS = 10  # random starts per family in the slow suite (--family-starts; 40 or 200 on demand)
 
 
 def pytest_addoption(parser):

@@ -459,5 +459,6 @@ def test_random_starts_learn_from_scratch(family, tmp_path):
 )
 def test_many_random_starts_learn_from_scratch(family, tmp_path, request):
     """More starts, each learning from scratch: seeds 10.. (the test above ran 0-9),
-    40 of them by default; `pytest --family-starts 200 -k many_random` runs 200."""
+    10 of them by default (seeds 10-19), to keep CI's whole suite in minutes;
+    `pytest --family-starts 200 -k many_random` runs 200."""
     _sweep(family, request.config.getoption("--family-starts"), tmp_path, seed=10)
