@@ -216,6 +216,23 @@ def match_conditions(
             yield from match_conditions(rest, state, new, min(veracity, b.veracity))
 
 
+def _bind_id(value: ast.Value | None, ident: object, env: dict) -> bool:
+    """Match a head's ^id (a variable, a constant or a tuple of them) to an ^id value,
+    binding its variables in env; False when no belief with that head has it."""
+    if value is None:
+        return True
+    if isinstance(value, ast.Var):
+        if value.name in env:
+            return env[value.name] == ident
+        env[value.name] = ident
+        return True
+    if isinstance(value, ast.Tuple):
+        if not isinstance(ident, tuple) or len(ident) != len(value.items):
+            return False
+        return all(_bind_id(item, part, env) for item, part in zip(value.items, ident, strict=True))
+    return _constant(value) == ident
+
+
 def _ground(ident: object) -> bool:
     if isinstance(ident, tuple):
         return all(i is not None for i in ident)
@@ -545,6 +562,41 @@ class Inference:
         for motive in self.motives:
             motive.apply(state)
         return state
+
+    def read_at(self, whole: set[str], at: dict[str, set]) -> tuple[frozenset[str], frozenset | None]:
+        """What a reader of some concepts needs inferred: those in `whole` at every id,
+        those in `at` (concept -> ^id values) at those ids only. Returns the set closed
+        under dependencies (`needed_for`) and the (concept, ids) pairs of the concepts
+        needed at some ids only (None: none), for `infer(P, only, restrict)`. A concept
+        read at some ids reads each condition at the ids its head's ^id binds the
+        condition's to there; a condition whose ^id the head's does not fix, or that a
+        concept needed whole (or a motive valuing one) reads, is needed whole."""
+        closed = self.needed_for(set(whole) | set(at))
+        whole = set(whole) | {d for n in closed for d in self._valuing.get(n, ())}
+        at = {n: set(ids) for n, ids in at.items()}
+        for c in reversed(self.concepts):  # dependency order reversed: readers first
+            if c.name not in closed:
+                continue
+            ids = None if c.name in whole else at.get(c.name)
+            for cond in c.conditions:
+                t = cond.pattern.type
+                if not cond.is_concept or t in whole:
+                    continue
+                if ids is None:
+                    whole.add(t)
+                    continue
+                wanted = at.setdefault(t, set())
+                for ident in ids:
+                    env: dict = {}
+                    if not _bind_id(c.head.id_vars, ident, env):
+                        continue  # no belief of c has this id
+                    read = cond.pattern.instantiate_id(env)
+                    if not _ground(read):
+                        whole.add(t)
+                        break
+                    wanted.add(read)
+        restrict = frozenset((n, frozenset(ids)) for n, ids in at.items() if n in closed and n not in whole)
+        return frozenset(closed), restrict or None
 
     def needed_for(self, names: set[str]) -> set[str]:
         """The concepts that `names` depend on, transitively, with themselves: each

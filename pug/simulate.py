@@ -52,43 +52,40 @@ class Simulator:
         kb = processor.kb
         self._always = heads | {_type(c) for m in kb.motives for c in m.conditions}
         self._always |= {_type(c) for p in kb.processes.values() for c in p.conditions}
-        self._needs: dict[tuple, frozenset[str]] = {}
+        self._needs: dict[tuple, tuple] = {}
         self._recent: dict[tuple, Trajectory] = {}  # the last trajectory of each intention set
         self.reused = 0  # rollouts that reused the last one, shifted by a step
         self.composed = 0  # steps not done by the layout's advance code (its layout had none)
 
     def needs(self, intentions: Sequence[Intention], goals: Sequence[Goal] = ()) -> tuple[frozenset[str], frozenset]:
         """What a rollout of these intentions reads: the concepts — the motives' and
-        processes' (above), the goals', and each intention's conditions and target —
-        and, for a condition concept nothing else reads (not a goal, target, motive's
-        or process's concept, nor a condition of a concept inferred), the ^id values
-        the intentions test it at: (concept, ids) pairs, inferred at those ids only
-        (`Inference.infer`'s `restrict`). A condition some intention tests other than
-        by a look-up on its own ids is inferred whole."""
+        processes' (above) at every id; the goals' and each intention's target at their
+        own ids; each intention's conditions at the ids its look-ups test (at every id
+        when it has none, `CSkill.lookups`) — closed under dependencies, and the
+        (concept, ids) pairs of those read at some ids only, inferred there only
+        (`Inference.read_at`, `Inference.infer`'s `restrict`). The planner's judgement
+        reads nothing else of a simulated state: its goals' and targets' veracity at
+        their ids and the motives' beliefs, all of them."""
         key = (tuple(intentions), tuple(goals))
         out = self._needs.get(key)
         if out is None:
             concepts = self.processor.kb.concepts
-            names = set(self._always) | {g.predicate for g in goals}
-            read = set(names)  # read other than by an intention's look-up
+            whole = set(self._always)
             at: dict[str, set] = {}
+            reads = [(g.predicate, g.id) for g in goals]
             for i in intentions:
                 cskill = self.processor.skills[i.skill]
-                conditions = {_type(c) for c in cskill.skill.conditions}
-                names |= conditions | {i.target.predicate}
-                read.add(i.target.predicate)
+                reads.append((i.target.predicate, i.target.id))
                 plan = cskill.lookups(i)
                 if plan is None:
-                    read |= conditions
-                    continue
-                for predicate, ident, _negated in plan:
-                    at.setdefault(predicate, set()).add(ident)
-            names = frozenset(n for n in names if n in concepts)
-            inference = self.inference
-            for n in inference.needed_for(set(names)):
-                read |= inference.needed_for({n}) - {n}  # its conditions' concepts, theirs...
-            restrict = frozenset((n, frozenset(ids)) for n, ids in at.items() if n in concepts and n not in read)
-            out = self._needs[key] = (names, restrict or None)
+                    whole |= {_type(c) for c in cskill.skill.conditions}
+                else:
+                    reads.extend((predicate, ident) for predicate, ident, _negated in plan)
+            for predicate, ident in reads:
+                at.setdefault(predicate, set()).add(ident)
+            out = self._needs[key] = self.inference.read_at(
+                {n for n in whole if n in concepts}, {n: ids for n, ids in at.items() if n in concepts}
+            )
         return out
 
     def step(self, state: BeliefState, intentions: Sequence[Intention], needs: tuple | None = None) -> BeliefState:
