@@ -58,6 +58,7 @@ HOPELESS_AFTER = 8  # failed searches in a row (no harmless, moving plan) before
 MAX_SKIP = 16  # at most this many cycles between searches while they keep failing
 STALL = 1e-4  # goal veracity gained over a horizon below which a plan goes nowhere
 CONTACT = 0.5  # a predicted harm this true is a contact; below it, a near miss
+DEEPER = 1e-6  # a harm truer than now by more than this, one step on, is a deeper breach
 PROGRESS_WEIGHT = 1.0  # weight of the goals' final veracity in a trajectory's value
 BLOCKED_HORIZONS = 2  # a window this many horizons long judges whether progress is blocked
 BLOCKED_GAIN = 0.05  # progress is blocked when the window closed less of what the goals lack
@@ -102,6 +103,13 @@ def _never_negative(e: ast.Expr | None) -> bool:
         case ast.Call(op="if", args=(_, a, b)):
             return _never_negative(a) and _never_negative(b)
     return False
+
+
+def _place(goal: Goal) -> tuple:
+    """A detour's identity: its concept, its first participant (the agent) and the set
+    of the others, whatever their order."""
+    ident = goal.id if isinstance(goal.id, tuple) else (goal.id,)
+    return goal.predicate, ident[0], frozenset(ident[1:])
 
 
 def _condition_type(condition: ast.Condition) -> str:
@@ -319,19 +327,22 @@ class MotionPlanner:
     def _choose_detour(self, goals: list[Goal], state: BeliefState) -> Goal | None:
         """The nearest untried detour: the belief of highest veracity (below the
         threshold, above 0) of a concept with neither value nor role, whose first
-        participant is the goals' first (the agent the goal is about)."""
+        participant is the goals' first (the agent the goal is about). A detour is a
+        place named by its participants: the same ones in another order name the same
+        place (the gap between B1 and B2 is the gap between B2 and B1), tried once."""
         kb = self.processor.kb
         self.processor.inference.complete(state)  # the cycle inferred only what it reads
         roles = {m.head.type for m in kb.motives} | {g.predicate for g in goals}
         for form in (*kb.concepts.values(), *kb.skills.values()):
             roles.update(_condition_type(c) for c in form.conditions)
         agents = {g.id[0] if isinstance(g.id, tuple) else g.id for g in goals}
+        tried = {_place(g) for g in self.tried}
         best: tuple | None = None
         for name in sorted(set(kb.concepts) - roles):
             for belief in state.beliefs.get(name, {}).values():
                 ident = belief.id if isinstance(belief.id, tuple) else (belief.id,)
                 goal = Goal(name, belief.id)
-                if ident[0] in agents and 0.0 < belief.veracity < self.threshold and goal not in self.tried:
+                if ident[0] in agents and 0.0 < belief.veracity < self.threshold and _place(goal) not in tried:
                     key = (belief.veracity, belief.text())
                     if best is None or key[0] > best[0]:
                         best = (*key, goal)
@@ -475,7 +486,8 @@ class MotionPlanner:
         """Never command a contact that mental simulation sees one step ahead. Whatever
         path chose the plan (kept, foreseen, searched, backed off), when its one-step
         prediction holds a harm fully true that is not fully true now (every graded
-        harm of the rover kb reaches 1 exactly at contact), it gives way to the best
+        harm of the rover kb reaches 1 exactly at contact), or one at least CONTACT true
+        and truer than now (a deeper breach of the margin), it gives way to the best
         fallback that does not: the plan, or any candidate this cycle's search judged,
         or either without the intentions driving one control (in the rover: keep the
         turn and stand still, or keep the move and do not turn). The search may have
@@ -500,12 +512,17 @@ class MotionPlanner:
         return max(safe, key=lambda f: self.value(self.simulator.rollout(state, f, goals, self.threshold), goals))
 
     def _touches(self, intentions: list[Intention], state: BeliefState) -> bool:
-        """Whether the plan's one-step prediction holds a harm fully true that is not now."""
+        """Whether the plan's one-step prediction holds a harm fully true that is not now
+        (a contact), or a harm at least CONTACT true that is truer than now (a deeper
+        breach of the margin: in the rover kb every graded harm is half true at half its
+        margin, 0.05 from the surface)."""
         step = self.simulator.rollout(state, intentions, self._goals, self.threshold, horizon=1)
-        now = {
-            b.key for name in self.simulator.valued for b in state.beliefs.get(name, {}).values() if b.veracity >= 1.0
-        }
-        return any(b.veracity >= 1.0 and b.key not in now for _s, b in step.negatives)
+        now = {b.key: b.veracity for name in self.simulator.valued for b in state.beliefs.get(name, {}).values()}
+        for _s, b in step.negatives:
+            before = now.get(b.key, 0.0)
+            if (b.veracity >= 1.0 > before) or (b.veracity >= CONTACT and b.veracity > before + DEEPER):
+                return True
+        return False
 
     @staticmethod
     def _contact(trajectory: Trajectory) -> bool:
