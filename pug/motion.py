@@ -59,6 +59,7 @@ MAX_SKIP = 16  # at most this many cycles between searches while they keep faili
 STALL = 1e-4  # goal veracity gained over a horizon below which a plan goes nowhere
 CONTACT = 0.5  # a predicted harm this true is a contact; below it, a near miss
 DEEPER = 1e-6  # a harm truer than now by more than this, one step on, is a deeper breach
+TOUCH, DEEPER_BREACH = 2, 1  # what a one-step prediction does (`_touches`)
 PROGRESS_WEIGHT = 1.0  # weight of the goals' final veracity in a trajectory's value
 BLOCKED_HORIZONS = 2  # a window this many horizons long judges whether progress is blocked
 BLOCKED_GAIN = 0.05  # progress is blocked when the window closed less of what the goals lack
@@ -494,8 +495,11 @@ class MotionPlanner:
         found every candidate making contact within a step or two (clutter seed 345,
         cycle 228): the least bad of them is still a contact. With no fallback, no
         intention runs (standing still changes nothing the agent controls) and the next
-        cycle searches afresh rather than keep or back off with the vetoed plan."""
-        if not self._touches(chosen, state):
+        cycle searches afresh rather than keep or back off with the vetoed plan; but a
+        plan that only deepens a breach, where standing still deepens it too (a drift
+        the controls cannot stop within a step), stands: nothing does better."""
+        breach = self._touches(chosen, state)
+        if not breach:
             return chosen
         self.vetoed = chosen
         fallbacks: list[list[Intention]] = []
@@ -506,23 +510,29 @@ class MotionPlanner:
                     fallbacks.append(f)
         safe = [f for f in fallbacks if not self._touches(f, state)]
         if not safe:
+            if breach == DEEPER_BREACH and self._touches([], state):
+                self.vetoed = []
+                return chosen
             self.committed, self._expected, self._skip = [], None, 0
             return []
         goals = self._goals
         return max(safe, key=lambda f: self.value(self.simulator.rollout(state, f, goals, self.threshold), goals))
 
-    def _touches(self, intentions: list[Intention], state: BeliefState) -> bool:
-        """Whether the plan's one-step prediction holds a harm fully true that is not now
-        (a contact), or a harm at least CONTACT true that is truer than now (a deeper
-        breach of the margin: in the rover kb every graded harm is half true at half its
-        margin, 0.05 from the surface)."""
+    def _touches(self, intentions: list[Intention], state: BeliefState) -> int:
+        """TOUCH when the plan's one-step prediction holds a harm fully true that is not
+        now (a contact), else DEEPER_BREACH when it holds a harm at least CONTACT true
+        that is truer than now (in the rover kb every graded harm is half true at half
+        its margin, 0.05 from the surface), else 0."""
         step = self.simulator.rollout(state, intentions, self._goals, self.threshold, horizon=1)
         now = {b.key: b.veracity for name in self.simulator.valued for b in state.beliefs.get(name, {}).values()}
+        out = 0
         for _s, b in step.negatives:
             before = now.get(b.key, 0.0)
-            if (b.veracity >= 1.0 > before) or (b.veracity >= CONTACT and b.veracity > before + DEEPER):
-                return True
-        return False
+            if b.veracity >= 1.0 > before:
+                return TOUCH
+            if b.veracity >= CONTACT and b.veracity > before + DEEPER:
+                out = DEEPER_BREACH
+        return out
 
     @staticmethod
     def _contact(trajectory: Trajectory) -> bool:
