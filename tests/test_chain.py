@@ -369,10 +369,15 @@ def test_two_axes_learn_one_skill_per_axis_and_sign_and_no_cross_support(domain,
     already serves the target itself (`Learner._siblings`). Before, the learner added
     such supports (north for east, ...) and drone ran to its cycle limit."""
     out = tmp_path / "learned.pug"
-    r = CliRunner().invoke(main, ["learn", str(DOMAINS / f"{domain}.pug"), "-o", str(out), "-q"])
+    r = CliRunner().invoke(main, ["learn", str(DOMAINS / f"{domain}.pug"), "-o", str(out)])
     assert r.exit_code == 0, r.output
     kb = load([out])
     assert set(kb.skills) == {f"{c}-{s}-to-{target}" for c in ("east", "north") for s in ("plus", "minus")}
+    # the refusal names each control's reason: its own skill sets one, the other axis serves the target
+    assert (
+        f"(affords-east-plus-to-{target} ^id (D1 P1)): the processes that change it are driven by east, already set "
+        "by the skill this goal serves; and by north, which already serves that skill's target on a chain of its own"
+    ) in r.output.replace("(H1 P1)", "(D1 P1)")
 
 
 def test_a_term_reading_two_chains_keeps_one_rest_function():

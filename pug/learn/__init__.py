@@ -117,13 +117,14 @@ class Learner:
         where a chain's target is a sum over several chains, each chain's controls are
         judged on its own part (pug/learn/chain.py `Chain.parts`)."""
         target, retrieval, chain = self._analysed(goal)
-        exclude = exclude | self._siblings(goal, state)
+        siblings = self._siblings(goal, state) - exclude  # excluded only as another chain's
+        exclude = exclude | siblings
         if chain is None or not chain.parts:
-            return self._acquired(goal, state, exclude, target, retrieval, chain)
+            return self._acquired(goal, state, exclude, target, retrieval, chain, siblings)
         learned, failures, written = [], [], set()
         for part in chain.parts:
             try:
-                found = self._acquired(goal, state, exclude, part.target, part.retrieval, part)
+                found = self._acquired(goal, state, exclude, part.target, part.retrieval, part, siblings)
             except LearningFailure as exc:
                 failures.append(str(exc))
                 continue
@@ -134,7 +135,16 @@ class Learner:
             raise LearningFailure("; ".join(failures))
         return learned
 
-    def _acquired(self, goal, state, exclude, target: Target, retrieval: Retrieval, chain: Chain | None) -> list[tuple]:
+    def _acquired(
+        self,
+        goal,
+        state,
+        exclude,
+        target: Target,
+        retrieval: Retrieval,
+        chain: Chain | None,
+        siblings: frozenset = frozenset(),
+    ) -> list[tuple]:
         controls = retrieval.controls()
         if not controls:
             raise LearningFailure(f"{goal.text()}: the processes that change it have no control attribute")
@@ -154,15 +164,23 @@ class Learner:
             # skill waits (TaskPlanner.subgoals)
             allowed = list(controls)
         if not allowed:
-            taken = ", ".join(sorted({c.attr for c in controls}))
+            # name each control's reason: set by the skill served, or another chain's own
+            other = {c.attr for c in controls if _excluded(c, env, siblings)}
+            set_above = sorted({c.attr for c in controls} - other)
             why = (
                 "; its gate is open (the control acts on its target now), so a support pulling it anyway would "
                 "run that skill against its own affordance"
                 if mine is not None
                 else ""
             )
+            reasons = [f"{', '.join(set_above)}, already set by the skill this goal serves{why}"] if set_above else []
+            if other:
+                reasons.append(
+                    f"{', '.join(sorted(other))}, which already serve{'s' if len(other) == 1 else ''} that skill's "
+                    "target on a chain of its own, so it is no support (docs/learning.md section 3, case 7)"
+                )
             raise LearningFailure(
-                f"{goal.text()}: the processes that change it are driven by {taken}, already set by the skill this goal serves{why}"
+                f"{goal.text()}: the processes that change it are driven by {'; and by '.join(reasons)}"
             )
         analysis = prepare(self.kb, target, retrieval, env)
         above = self._above(goal, state) if above is None else above
