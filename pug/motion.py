@@ -117,6 +117,20 @@ def _condition_type(condition: ast.Condition) -> str:
     return condition.pattern.type if isinstance(condition, ast.Not) else condition.type
 
 
+def _leading(node: GoalNode) -> set[Intention]:
+    """The intentions that serve a goal most directly: its own that run, or, while all
+    of them wait, the leading ones of the subgoals they wait on (the turn that brings
+    the approach's affordance up). Dropping them all would leave nothing serving the
+    goal, so a search never does: standing still must not look like a plan."""
+    running = {opt.intention for opt in node.options if opt.executing}
+    if running:
+        return running
+    out: set[Intention] = set()
+    for sub in [*node.conditions, *(sub for opt in node.options for sub in opt.subgoals)]:
+        out |= _leading(sub)
+    return out
+
+
 def supporters(nodes: list[GoalNode]) -> dict[Intention, set[Intention]]:
     """intention -> the intentions in its subgoal subtrees (those that serve it)."""
     out: dict[Intention, set[Intention]] = {}
@@ -391,7 +405,7 @@ class MotionPlanner:
         return [i for i in base if i not in dropped] + extra
 
     def search(self, trees, state, base, trajectory, goals) -> list[Intention]:
-        roots = {opt.intention for tree in trees for opt in tree.options if opt.executing}
+        roots = set().union(*(_leading(tree) for tree in trees))
         self.maintenance = []
         current, best = base, self.value(trajectory, goals)
         options = self._maintenance_options(trajectory, state)
