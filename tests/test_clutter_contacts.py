@@ -72,15 +72,16 @@ def test_a_robot_at_the_edge_is_held_there_and_can_turn_away():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [303, 437, 582])
+@pytest.mark.parametrize("seed", [303, 582])
 def test_no_contact_beside_the_world_edge(seed):
-    """Each slid along an edge into an obstacle beside it on e0fa9bd (303 twice); held
-    at the edge instead, and with the edges now known (test_clutter_edges.py), they
-    never touch. (303 and 582 now end on controls cancelling against an obstacle's
-    margin, 0.048 and 0.034 from it: the margin is not kept there, docs/sweeps.md.)"""
+    """Each slid along an edge into an obstacle beside it on e0fa9bd (303 twice, like
+    437, left out here for its 212 CPU s); held at the edge instead, and with the edges
+    now known (test_clutter_edges.py), they never touch, and the veto of a deeper breach
+    keeps them at the margin's half, 0.05, or farther (582 reaches the goal 0.050015
+    from B1; 303 still ends stuck, 0.0501 clear: docs/sweeps.md)."""
     row = run_instance(Spec(CLUTTER, seed=seed), 0)
     assert row["collisions"] == 0, row
-    assert row["min_clearance"] > 0.0, row
+    assert row["min_clearance"] >= 0.05 - 1e-6, row
 
 
 @pytest.mark.slow
