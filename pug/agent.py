@@ -17,6 +17,8 @@ the run ends and returns the `RunResult`.
 
 from __future__ import annotations
 
+import contextlib
+import gc
 from dataclasses import dataclass, field
 
 from pug import scope
@@ -33,6 +35,12 @@ from pug.trace import Trace, finite, tree_record
 DEFAULT_THRESHOLD = 0.99
 DEFAULT_MAX_CYCLES = 1000
 MAX_LEARNING_PASSES = 8  # re-plans within one cycle after learning; each adds knowledge
+# A run allocates millions of short-lived beliefs (each simulated state's), while what
+# lives long (the compiled layers, their constants) is a large heap that every full
+# collection walks: CPython's default (the oldest generation every 10 middle ones) made
+# a third of a corridor instance's CPU time the collector's. During run() the oldest
+# generation waits this many middle collections; memory stays within a few per cent.
+FULL_COLLECTION_EVERY = 1000
 
 
 @dataclass
@@ -216,8 +224,9 @@ class Agent:
     # ------------------------------------------------------------ the cycle
     def run(self) -> RunResult:
         """Step until the run ends (goals achieved, cycle limit, fuel, stuck)."""
-        while self.result is None:
-            self.step()
+        with _full_collections_rarely():
+            while self.result is None:
+                self.step()
         return self.result
 
     def step(self) -> CycleRecord:
@@ -515,3 +524,14 @@ def _fuel(world) -> float | None:
     truth = world.truth()
     fuels = [v["fuel"] for v in truth.values() if isinstance(v, dict) and "fuel" in v]
     return fuels[0] if fuels else None
+
+
+@contextlib.contextmanager
+def _full_collections_rarely():
+    """The garbage collector's oldest generation collected rarely, then as it was."""
+    thresholds = gc.get_threshold()
+    gc.set_threshold(thresholds[0], thresholds[1], max(thresholds[2], FULL_COLLECTION_EVERY))
+    try:
+        yield
+    finally:
+        gc.set_threshold(*thresholds)

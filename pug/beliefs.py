@@ -383,6 +383,9 @@ class Inference:
         self._closures: dict[frozenset[str], frozenset[str]] = {}
         self._utilities: dict = {}  # motive -> compiled utility function, shared by layers
         self._codes: dict[tuple, dict] = {}  # layout -> concept name -> its ConceptCode
+        # layout -> the first layer built for it, whose process code (predict, advance)
+        # every later layer of the layout shares: it depends on the processes only
+        self._process_code: dict[tuple, Layer] = {}
         self.layers_built = 0
         if previous is not None:
             self._inherit(previous)
@@ -418,6 +421,10 @@ class Inference:
         for layout, codes in previous._codes.items():  # each concept's code, likewise
             if layout[0] == self.dynamic:
                 self._codes[layout] = {k: code for k, code in codes.items() if same(code.concept.name)}
+        # process code reads the concepts the processes' conditions name, none of them new
+        read = {scope.condition_pattern(c).type for p in kb.processes.values() for c in p.conditions}
+        if not read & added:
+            self._process_code = {k: v for k, v in previous._process_code.items() if k[0] == self.dynamic}
 
     # ------------------------------------------------------------ specialised
     def infer(self, percepts: Percepts, only: frozenset[str] | None = None, restrict=None) -> BeliefState:
@@ -487,8 +494,7 @@ class Inference:
                 key = (only, restrict, self._layout_key(percepts))
             concepts = [c.concept for c in self.concepts if only is None or c.name in only]
             motives = [m for m in self.kb.motives if only is None or m.head.type in only]
-            # a subset shares the full layer's process code for this layout
-            full = self._layers.get((None, None, key[2])) if only is not None else None
+            shared = self._process_code.get(key[2])  # every layer of a layout shares it
             layer = Layer(
                 concepts,
                 motives,
@@ -499,7 +505,7 @@ class Inference:
                 set(self.kb.concepts),
                 utilities=self._utilities,
                 processes=list(self.kb.processes.values()),
-                predict=full,
+                predict=shared,
                 codes=self._codes_for(key[2]),
                 control_attrs=self._controls,
                 restrict=dict(restrict) if restrict else None,
@@ -508,6 +514,10 @@ class Inference:
             layer.only = only
             layer.restrict = restrict
             self.layers_built += 1
+            if shared is None:
+                if len(self._process_code) >= LAYERS_KEPT:
+                    self._process_code.pop(next(iter(self._process_code)))
+                self._process_code[key[2]] = layer
             if len(self._layers) >= LAYERS_KEPT:
                 self._layers.pop(next(iter(self._layers)))
             self._layers[key] = layer

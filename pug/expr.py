@@ -256,11 +256,12 @@ class _Region:
     evaluated one after another in straight-line code (one expression, or a
     structure's binds and veracity in pug.joins)."""
 
-    __slots__ = ("counts", "avail")
+    __slots__ = ("counts", "avail", "carried")
 
-    def __init__(self, counts: dict[int, int]) -> None:
+    def __init__(self, counts: dict[int, int], carried: dict[int, str]) -> None:
         self.counts = counts  # structural key -> occurrences (variables by name)
         self.avail: dict[int, str] = {}  # exact key -> temporary already assigned
+        self.carried = carried  # the same, assigned before the region (read only here)
 
 
 class _Gen:
@@ -286,6 +287,12 @@ class _Gen:
         self._pkeys: dict[int, int] = {}
         self._counted: dict[tuple, dict[int, int]] = {}  # region's expressions -> counts
         self._ekeys: dict[int, int] = {}  # id(node) -> exact key, for the current gen()
+        # sharing across the unrolled blocks of one structure (pug.joins): structural
+        # keys of the sub-expressions worth a temporary even when met once in a block
+        # (they read element attributes only, so a later block over the same rows
+        # computes them again), and the temporaries earlier blocks certainly assigned
+        self.sharable: frozenset[int] = frozenset()
+        self.carried: dict[int, str] = {}
 
     def const(self, value: object) -> str:
         if callable(value):  # a function named once, so its calls compare equal
@@ -308,10 +315,40 @@ class _Gen:
             counts = self._counted[ids] = {}
             for e in exprs:
                 self._count(e, counts)
-        self._region = _Region(counts)
+        self._region = _Region(counts, self.carried)
 
-    def close_region(self) -> None:
-        self._region = None
+    def close_region(self, *, carry: bool = False) -> None:
+        """End the region; with `carry`, what it certainly computed stays available to
+        the regions opened after it (the region ran whenever the code after it runs)."""
+        region, self._region = self._region, None
+        if carry and region is not None:
+            self.carried.update(region.avail)
+
+    def sharable_keys(self, exprs, variables: set[str]) -> frozenset[int]:
+        """Structural keys of the sub-expressions of `exprs` (calls and conds) that read
+        only `variables`: worth keeping in a temporary for a later block to read."""
+        out: set[int] = set()
+
+        def walk(e: ast.Expr) -> set[str] | None:  # its variables, None once it reads another
+            match e:
+                case ast.Var(name=n):
+                    return {n} if n in variables else None
+                case ast.Call(args=args):
+                    parts = [walk(a) for a in args]
+                case ast.Cond(clauses=clauses):
+                    parts = [walk(x) for c in clauses for x in (c.test, c.value)]
+                case _:
+                    return set()
+            if any(p is None for p in parts):
+                return None
+            seen = set().union(*parts)
+            if seen:  # constants alone are as cheap to recompute as to read
+                out.add(self._key(e, self._pkeys, None))
+            return seen
+
+        for e in exprs:
+            walk(e)
+        return frozenset(out)
 
     def _count(self, e: ast.Expr, counts: dict[int, int]) -> int:
         k = self._key(e, self._pkeys, None)
@@ -367,9 +404,10 @@ class _Gen:
     def _gen(self, e: ast.Expr) -> str:
         region = self._region
         if region is not None and isinstance(e, (ast.Call, ast.Cond)):
-            if region.counts.get(self._key(e, self._pkeys, None), 0) >= 2:
+            k = self._key(e, self._pkeys, None)
+            if region.counts.get(k, 0) >= 2 or k in self.sharable:
                 exact = self._key(e, self._ekeys, self.params)
-                name = region.avail.get(exact)
+                name = region.avail.get(exact) or region.carried.get(exact)
                 if name is not None:
                     return name
                 code = self._plain(e)

@@ -203,6 +203,7 @@ class JoinCompiler:
             ver = self.condition(c, ver)
         # the binds and what follows them run straight through, once per match: they
         # share common sub-expressions (closed when the structure ends)
+        self.region_at = len(self.lines)
         self.gen.open_region(_straight_line(form))
         self.binds(form.binds)
         return ver
@@ -464,9 +465,12 @@ class LayerCompiler(JoinCompiler):
             self.mentioned.setdefault(p.type, set()).update(s.attr for s in p.slots)
 
         def walk(k: int, names: dict, static: dict, chosen: tuple) -> None:
+            # a restricted structure drops a combination as soon as its ^id is fixed
+            # and not allowed (gap-blocked at (A B *): 17 rows walked for ?c, not 17^3)
+            if self.allowed is not None and not _static_id(self.head_id, static, self.allowed):
+                return
             if k == len(patterns):
-                if self.allowed is None or _static_id(self.head_id, static, self.allowed):
-                    out.append(chosen)
+                out.append(chosen)
                 return
             p = patterns[k]
             for j in range(len(self.percepts.get(p.type, ()))):
@@ -494,17 +498,35 @@ class LayerCompiler(JoinCompiler):
             combos = self.combos(form.elements)
         except _Unsupported:
             combos = None
+        # Unrolled over rows, a structure of several elements meets the same row in
+        # many blocks (gap-blocked over (A B C): A's in 17 x 17): what a block computes
+        # from element attributes alone is kept for the blocks after it, when nothing
+        # in the block skips its binds (no test that can `continue` before them).
+        sharing = combos is not None and len(form.elements) >= 2 and not self.first_only
+        gen = self.gen
+        gen.carried = {}
+        gen.sharable = (
+            gen.sharable_keys(
+                _straight_line(form),
+                {s.value.name for p in form.elements for s in p.slots if isinstance(s.value, ast.Var)},
+            )
+            if sharing
+            else frozenset()
+        )
         for combo in combos if combos is not None else (None,):
             self.scope = _Scope()
             self.static = {}
             self.combo = combo
             self.elements_done = 0
             self.depth = 1
+            start = len(self.lines)
             if self.first_only:
                 self.emit("hit = False")
             body(self.match(form))
-            self.gen.close_region()
+            before = self.lines[start : self.region_at]
+            gen.close_region(carry=sharing and not any(_may_skip(line) for line in before))
             self.combo = None
+        gen.carried, gen.sharable = {}, frozenset()
         self.depth = 1
 
     # ------------------------------------------------------------ the functions
@@ -548,6 +570,18 @@ class LayerCompiler(JoinCompiler):
 
 
 _ONCE = "    for _once in (0,):"
+
+
+def _may_skip(line: str) -> bool:
+    """Whether a line of a block can leave it early (a test's `continue`) or loop."""
+    code = line.strip()
+    return (
+        code.endswith((" continue", " break"))
+        or code in ("continue", "break")
+        or (code.startswith("for ") and code != _ONCE.strip())
+    )
+
+
 _VER = re.compile(r"\bver\b")
 
 

@@ -17,7 +17,10 @@ from pug.syntax.loader import load, parse_text
 
 # the rover kb with the hand skills, plus structures the bundled files do not use:
 # negation, a condition binding a new variable, a negated percept condition, a motive
-# over concepts, a process with :conditions (first match per element match only)
+# over concepts, a process with :conditions (first match per element match only), a
+# concept over two objects whose blocks share their rows' terms (abreast: a block whose
+# condition fails skips its binds, so what they compute is not kept for later blocks;
+# a guarded division stays guarded)
 EXTRA = """
 (concept (clear-way ^id (?r ?o)) :elements ((robot ^id ?r) (object ^id ?o ^type target))
   :conditions ((robot-at ^id (?r ?o)) (not (in-collision-cone ^id (?r ?o)))))
@@ -34,6 +37,11 @@ EXTRA = """
   :elements ((robot ^id ?r ^radius ?rr) (object ^id ?o ^distance ?d ^radius ?or))
   :binds ((?g (- ?d (+ ?rr ?or))))
   :veracity (- 1.0 (/ ?g 5.0)))
+(concept (abreast ^id (?a ?b))
+  :elements ((object ^id ?a ^distance ?da ^angle ?aa) (object ^id ?b ^distance ?db ^angle ?ab))
+  :conditions ((in-collision-cone ^id (R0 ?a)))
+  :binds ((?across (- (* ?da (sind ?aa)) (* ?db (sind ?ab)))))
+  :veracity (cond ((> ?db 6.0) (/ (abs ?across) (- ?db 6.0))) (t (- 1.0 (/ (abs ?across) 24.0)))))
 (motive (near ^id (?r ?o) ^gap ?g)
   :conditions ((clear-way ^id (?r ?o)))
   :function (* 2.0 ?g)
@@ -114,6 +122,27 @@ def test_a_changed_static_attribute_rebuilds_and_then_reads_it_at_run_time():
         assert beliefs(inference.infer(p)) == beliefs(inference.infer_reference(p))
     assert "radius" in inference.dynamic  # it changed: no longer folded into the code
     assert inference.layers_built == 2
+
+
+def test_terms_shared_between_blocks_are_computed_where_the_reference_computes_them():
+    # O1 at distance 6.0 exactly: abreast's division by (- ?db 6.0) runs only where
+    # ?db > 6, in every block over O1; O0 is no obstacle, so blocks over (O0 ?b) skip
+    inference = Inference(KB)
+    p = percepts(
+        [{"move-rate": 0.1, "turn-rate": 0.0, "radius": 0.15}],
+        [
+            {"type": "target", "distance": 3.0, "angle": 10.0, "radius": 0.4},
+            {"type": "obstacle", "distance": 6.0, "angle": -5.0, "radius": 0.3},
+            {"type": "obstacle", "distance": 7.5, "angle": 2.0, "radius": 0.3},
+        ],
+    )
+    fast, slow = inference.infer(p), inference.infer_reference(p)
+    assert beliefs(fast) == beliefs(slow)
+    assert sorted(fast.beliefs["abreast"]) == [(a, b) for a in ("O1", "O2") for b in ("O0", "O1", "O2")]
+    # gap-blocked over (?a ?b ?c), 2 obstacles, 8 blocks: each obstacle's cosd and sind
+    # are called once, not once per block that meets it (48)
+    source = next(iter(inference._codes.values()))["gap-blocked"].source
+    assert source.count(" * 0.017453292519943295)") == 2 * 2
 
 
 def test_a_bug_in_generated_code_fails_loudly():
