@@ -572,14 +572,16 @@ class LayerCompiler(JoinCompiler):
 _ONCE = "    for _once in (0,):"
 
 
-def _may_skip(line: str) -> bool:
-    """Whether a line of a block can leave it early (a test's `continue`) or loop."""
+def _leaves(line: str) -> bool:
+    """Whether a line leaves its block early (a test's `continue` or `break`)."""
     code = line.strip()
-    return (
-        code.endswith((" continue", " break"))
-        or code in ("continue", "break")
-        or (code.startswith("for ") and code != _ONCE.strip())
-    )
+    return code.endswith((" continue", " break")) or code in ("continue", "break")
+
+
+def _may_skip(line: str) -> bool:
+    """Whether a line of a block can leave it early or loops (runs its body 0+ times)."""
+    code = line.strip()
+    return _leaves(code) or (code.startswith("for ") and code != _ONCE.strip())
 
 
 _VER = re.compile(r"\bver\b")
@@ -596,7 +598,7 @@ def _straighten(lines: list[str]) -> list[str]:
         tail, b = lines[end:b], end  # lines after the block at its own depth stay as they are
         body = lines[a + 1 : b]
         own = [line.rstrip() for line in body if line.startswith(" " * 8) and not line.startswith(" " * 9)]
-        if any(line.endswith((" continue", " break")) or line.strip() in ("continue", "break") for line in own):
+        if any(_leaves(line) for line in own):
             out += lines[a:b] + tail
             continue
         body = [line[4:] for line in body]
