@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pug import scope
 from pug.errors import PugError
 from pug.expr import Compiled, FunctionLibrary, compile_expr
-from pug.joins import GeneratedCodeError, Layer
+from pug.joins import GeneratedCodeError, Layer, layout_key
 from pug.memory import KnowledgeBase
 from pug.syntax import ast
 
@@ -349,6 +349,7 @@ def concept_order(kb: KnowledgeBase) -> list[ast.Concept]:
 
 
 LAYERS_KEPT = 64  # specialised layers kept per kb (layouts a world alternates, simulation's subsets)
+CODES_KEPT = 4096  # concepts' compiled code kept per kb (concept x restriction x part of a layout)
 
 
 class Inference:
@@ -382,7 +383,10 @@ class Inference:
         self._last: dict[tuple, Layer] = {}  # the last layer used, per (subset, restriction)
         self._closures: dict[frozenset[str], frozenset[str]] = {}
         self._utilities: dict = {}  # motive -> compiled utility function, shared by layers
-        self._codes: dict[tuple, dict] = {}  # layout -> concept name -> its ConceptCode
+        # (concept name or (name, ids), the part of a layout its elements read) -> its
+        # ConceptCode: layouts that differ only in entities a concept does not match
+        # (the rover's edges coming into view) share its code
+        self._codes: dict[tuple, object] = {}
         # layout -> the first layer built for it, whose process code (predict, advance)
         # every later layer of the layout shares: it depends on the processes only
         self._process_code: dict[tuple, Layer] = {}
@@ -418,9 +422,9 @@ class Inference:
             if all(same(n) for n in only):
                 layer.owner = self
                 self._layers[(only, restrict, layout)] = layer
-        for layout, codes in previous._codes.items():  # each concept's code, likewise
-            if layout[0] == self.dynamic:
-                self._codes[layout] = {k: code for k, code in codes.items() if same(code.concept.name)}
+        self._codes = {  # each concept's code, likewise
+            k: code for k, code in previous._codes.items() if k[1][0] == self.dynamic and same(code.concept.name)
+        }
         # process code reads the concepts the processes' conditions name, none of them new
         read = {scope.condition_pattern(c).type for p in kb.processes.values() for c in p.conditions}
         if not read & added:
@@ -506,7 +510,8 @@ class Inference:
                 utilities=self._utilities,
                 processes=list(self.kb.processes.values()),
                 predict=shared,
-                codes=self._codes_for(key[2]),
+                codes=self._codes_kept(),
+                layout=key[2],
                 control_attrs=self._controls,
                 restrict=dict(restrict) if restrict else None,
             )
@@ -524,25 +529,15 @@ class Inference:
         self._last[(only, restrict)] = layer
         return layer
 
-    def _codes_for(self, layout: tuple) -> dict:
-        """The concepts' compiled code for this layout, shared by its full layer and
-        subsets (kept for as many layouts as layers are)."""
-        codes = self._codes.get(layout)
-        if codes is None:
-            if len(self._codes) >= LAYERS_KEPT:
-                self._codes.pop(next(iter(self._codes)))
-            codes = self._codes[layout] = {}
-        return codes
+    def _codes_kept(self) -> dict:
+        """The concepts' compiled code, shared by every layer of every layout (keyed by
+        the part of the layout each reads); the oldest go first past CODES_KEPT."""
+        while len(self._codes) > CODES_KEPT:
+            self._codes.pop(next(iter(self._codes)))
+        return self._codes
 
     def _layout_key(self, percepts: Percepts) -> tuple:
-        dyn = self.dynamic
-        return (
-            dyn,
-            tuple(
-                (t, tuple(tuple((a, None if a in dyn else v) for a, v in row.items()) for row in rows))
-                for t, rows in percepts.items()
-            ),
-        )
+        return layout_key(percepts, self.dynamic)
 
     def _promote(self, before: Percepts, now: Percepts) -> None:
         """Attributes that changed between two layouts of the same entities are

@@ -21,6 +21,8 @@ Forms (the margin shows the syntax):
 from __future__ import annotations
 
 import math
+import operator
+import re
 from collections.abc import Callable, Mapping
 
 from pug.errors import PugError
@@ -411,6 +413,8 @@ class _Gen:
                 if name is not None:
                     return name
                 code = self._plain(e)
+                if self._is_constant(code):  # folded (`_fold`): nothing to keep
+                    return code
                 self.temps += 1
                 name = f"_t{self.temps}"
                 region.avail[exact] = name  # from here on, its value is known
@@ -479,6 +483,36 @@ class _Gen:
                 return self.call(op, [self._gen(a) for a in args])
         raise TypeError(f"not an expression: {e!r}")
 
+    def _fold(self, op: str, args: list[str]) -> str | None:
+        """Arithmetic over values known now (literals, the entities' static attributes
+        that pug.joins names as constants), done here once with the operations the code
+        would do, in its order, so the value is the same; None when any argument is
+        read at run time, or the operation fails (the run then reports it)."""
+        values = []
+        for code in args:
+            value = self.consts.get(code, _MISS) if code.startswith("_k") else _literal(code)
+            if value.__class__ not in (float, int):
+                return None
+            values.append(value)
+        if not values:
+            return None
+        try:
+            if len(values) == 1 and op in ("-", "/"):
+                result = -values[0] if op == "-" else 1.0 / values[0]
+            else:
+                result = values[0]
+                for v in values[1:]:
+                    result = _FOLD[op](result, v)
+        except ArithmeticError:
+            return None
+        return self.const(result)  # a named constant: the source stays the same for other values
+
+    def _is_constant(self, code: str) -> bool:
+        """Whether code is a literal or a named constant's value (reading it is free)."""
+        if code.startswith("_k"):
+            return code in self.consts and not callable(self.consts[code])
+        return _literal(code) is not _MISS
+
     def _later(self, e: ast.Expr) -> str:
         """A later cond test: it runs after the earlier tests, and before the rest of the
         cond, so what it computes stays available through the cond (restored after)."""
@@ -486,6 +520,9 @@ class _Gen:
 
     def call(self, op: str, args: list[str]) -> str:
         if op in ARITHMETIC:
+            folded = self._fold(op, args)
+            if folded is not None:
+                return folded
             if op == "+":
                 return "(" + " + ".join(args) + ")" if args else "0"
             if op == "*":
@@ -507,10 +544,20 @@ class _Gen:
         if op in ("min", "max") and len(args) == 2:
             # inlined: max(a, b) is b if b > a else a (min: b if b < a else a), each
             # argument evaluated once, in order, into a temporary
-            self.temps += 2
-            a, b = f"_t{self.temps - 1}", f"_t{self.temps}"
             test = "<" if op == "max" else ">"
-            return f"({b} if ({a} := {args[0]}) {test} ({b} := {args[1]}) else {a})"
+            # a constant is read again where needed; anything else goes into a temporary
+            a, b = (x if self._is_constant(x) else None for x in args)
+            if a is None:
+                self.temps += 1
+                a, first = f"_t{self.temps}", f"(_t{self.temps} := {args[0]})"
+            else:
+                first = a
+            if b is None:
+                self.temps += 1
+                b, second = f"_t{self.temps}", f"(_t{self.temps} := {args[1]})"
+            else:
+                second = b
+            return f"({b} if {first} {test} {second} else {a})"
         if op in _DEGREES and len(args) == 1:
             # inlined: math.radians(a) is a * (pi / 180) exactly, math.degrees(r) r * (180 / pi)
             fn, into = _DEGREES[op]
@@ -530,6 +577,33 @@ def _nomatch(cond: ast.Cond):
     raise ValueError("no cond clause applies")
 
 
+_MISS = object()
+_FOLD = {"+": operator.add, "-": operator.sub, "*": operator.mul, "/": operator.truediv}
+_NUMBER = re.compile(r"-?[0-9]+(\.[0-9]*)?([eE][-+]?[0-9]+)?")
+
+
+def _literal(code: str) -> object:
+    """The number a literal's code stands for (as _Gen._plain writes it), else _MISS."""
+    if not _NUMBER.fullmatch(code):
+        return _MISS
+    return int(code) if code.lstrip("-").isdigit() else float(code)
+
+
+_TEMPORARY = re.compile(r"\b_t[0-9]+\b")
+_ASSIGNED = re.compile(r"\((_t[0-9]+) := ")
+
+
+def _without_unread_temporaries(source: str) -> str:
+    """Drop the `(_tN := ...)` assignments of temporaries nothing reads: a shared
+    sub-expression whose later occurrences all fell in branches, or were folded."""
+    seen: dict[str, int] = {}
+    for name in _TEMPORARY.findall(source):
+        seen[name] = seen.get(name, 0) + 1
+    if all(n > 1 for n in seen.values()):
+        return source
+    return _ASSIGNED.sub(lambda m: "(" if seen[m.group(1)] == 1 else m.group(0), source)
+
+
 _CODE: dict[tuple[str, str], object] = {}  # generated source -> its code object
 CODE_KEPT = 2048
 
@@ -541,7 +615,7 @@ def _build(source: str, consts: dict[str, object], name: str = "_f") -> Callable
     differ only in the constants, so Python compiles each text once."""
     code = _CODE.get((source, name))
     if code is None:
-        code = compile(source, f"<pug:{name}>", "exec")  # source is our own generated code
+        code = compile(_without_unread_temporaries(source), f"<pug:{name}>", "exec")  # our own generated code
         if len(_CODE) >= CODE_KEPT:
             _CODE.pop(next(iter(_CODE)))
         _CODE[(source, name)] = code

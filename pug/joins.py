@@ -677,6 +677,25 @@ class ConceptCode:
         )
 
 
+def layout_key(percepts, dynamic: frozenset) -> tuple:
+    """What specialised code depends on in percepts: the dynamic attributes, and each
+    entity type's rows with their static values (dynamic ones as None)."""
+    return (
+        dynamic,
+        tuple(
+            (t, tuple(tuple((a, None if a in dynamic else v) for a, v in row.items()) for row in rows))
+            for t, rows in percepts.items()
+        ),
+    )
+
+
+def _part(concept: ast.Concept, rows: dict, dynamic: frozenset) -> tuple:
+    """The part of a layout a concept's code depends on: the rows of its elements'
+    types (its percept conditions loop over the rows at run time; its conditions on
+    concepts read belief tables)."""
+    return (dynamic, tuple((t, rows.get(t)) for t in sorted({p.type for p in concept.elements})))
+
+
 class Layer:
     """The belief and process layers of one knowledge base specialised to one layout:
     `infer(P)` -> predicate -> id -> Belief (utilities set), `predict(P, B)` ->
@@ -711,12 +730,16 @@ class Layer:
         codes: dict | None = None,
         control_attrs: frozenset = frozenset(),
         restrict: dict | None = None,
+        layout: tuple | None = None,
     ) -> None:
         """`restrict`: concept name -> the only ^id values to infer it at (None: all);
         `utilities`: motive -> its compiled function (compile_motive), shared by the
         layers of one kb; `predict`: another layer's process code for this layout, or
-        None to compile `processes` here; `codes`: concept name -> its ConceptCode for
-        this layout, shared by the layers of one layout (filled here as needed)."""
+        None to compile `processes` here; `codes`: (concept name, or (name, ids) when
+        restricted, and the part of `layout` its elements read: `_part`) -> its
+        ConceptCode, shared by the layers of one kb (filled here as needed); `layout`:
+        (dynamic attributes, ((entity type, its rows' static values), ...)) of
+        `percepts` (pug.beliefs.Inference._layout_key), computed here when None."""
         self.percepts = percepts
         self.dynamic = dynamic
         self.owner: object = None  # the Inference that built it
@@ -729,9 +752,12 @@ class Layer:
         opening = [f"{t} = {{}}" for t in jc.tables.values()]
         codes = {} if codes is None else codes
         mine: dict[str, ConceptCode] = {}  # this layer's code for each of its concepts
+        if layout is None:
+            layout = layout_key(percepts, dynamic)
+        rows = dict(layout[1])
         for concept in concepts:
             ids = restrict.get(concept.name) if restrict else None
-            key = concept.name if ids is None else (concept.name, ids)
+            key = (concept.name if ids is None else (concept.name, ids), _part(concept, rows, layout[0]))
             code = codes.get(key)
             if code is None or code.concept is not concept:
                 code = codes[key] = ConceptCode(concept, library, names, percepts, dynamic, belief_cls, ids)

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pug.errors import PugError
-from pug.expr import FunctionLibrary, RuntimeFault, compile_expr, evaluate
+from pug.expr import FunctionLibrary, RuntimeFault, _without_unread_temporaries, compile_expr, evaluate
 
 
 @pytest.fixture(scope="module")
@@ -211,6 +211,11 @@ def test_a_repeated_call_is_evaluated_once():
     e = expr("(+ (*probe ?x) (* (*probe ?x) (*probe ?x)) (if (> ?x 0.0) (*probe ?x) 0.0))")
     assert compile_expr(e, lib)({"x": 1.5}) == 3.0 + 9.0 + 3.0
     assert calls == [1.5]
+
+
+def test_a_temporary_nothing_reads_is_not_assigned():
+    source = "def f(x):\n    return (_t1 := x * 2.0) + (_t2 := x * 3.0) + _t2 + (_t12 := x)\n"
+    assert _without_unread_temporaries(source) == "def f(x):\n    return (x * 2.0) + (_t2 := x * 3.0) + _t2 + (x)\n"
 
 
 def test_user_text_never_becomes_generated_code(tmp_path, monkeypatch):

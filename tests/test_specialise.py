@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from pug.beliefs import Inference
 from pug.errors import PugError
-from pug.joins import GeneratedCodeError
+from pug.joins import GeneratedCodeError, _part
 from pug.session import bundled
 from pug.state import StateProcessor
 from pug.syntax.loader import load, parse_text
@@ -141,8 +141,23 @@ def test_terms_shared_between_blocks_are_computed_where_the_reference_computes_t
     assert sorted(fast.beliefs["abreast"]) == [(a, b) for a in ("O1", "O2") for b in ("O0", "O1", "O2")]
     # gap-blocked over (?a ?b ?c), 2 obstacles, 8 blocks: each obstacle's cosd and sind
     # are called once, not once per block that meets it (48)
-    source = next(iter(inference._codes.values()))["gap-blocked"].source
+    source = next(c for (name, _part), c in inference._codes.items() if name == "gap-blocked").source
     assert source.count(" * 0.017453292519943295)") == 2 * 2
+
+
+def test_arithmetic_on_values_known_now_is_done_once_when_the_code_is_built():
+    """near's gap is ?d - (?rr + ?or): the radii are static, so their sum is one
+    constant in the code, and the beliefs are the reference's to the last bit."""
+    inference = Inference(KB)
+    p = percepts(
+        [{"move-rate": 0.1, "turn-rate": 0.0, "radius": 0.15}],
+        [{"type": "wall", "distance": 3.3, "angle": 1.0, "radius": 0.4}],
+    )
+    state = inference.infer(p)
+    source = next(c.source for (name, _part), c in inference._codes.items() if name == "near")
+    assert " + " not in source and "(x0 - _k" in source
+    assert beliefs(state) == beliefs(inference.infer_reference(p))
+    assert state.beliefs["near"][("R0", "O0")].slots["gap"] == 3.3 - (0.15 + 0.4)
 
 
 def test_a_bug_in_generated_code_fails_loudly():
@@ -233,8 +248,12 @@ def test_a_grown_kb_keeps_the_code_of_unchanged_subsets_and_it_still_agrees(s):
 def _concept_functions(inference, only=None) -> dict:
     """Concept name -> the compiled function the last layer for `only` calls for it."""
     layer = inference._last[(None if only is None else inference._closed(only), None)]
-    codes = inference._codes[inference._layout_key(layer.percepts)]
-    return {n: c.fn for n, c in codes.items() if c.fn is not None}
+    dynamic, rows = inference._layout_key(layer.percepts)
+    return {
+        name: c.fn
+        for (name, part), c in inference._codes.items()
+        if c.fn is not None and part == _part(c.concept, dict(rows), dynamic)
+    }
 
 
 @settings(max_examples=30, deadline=None)
@@ -274,6 +293,31 @@ def test_each_concepts_code_is_compiled_once_per_layout_and_shared(s):
         n: f for n, f in shared.items() if n != "near"
     }
     assert beliefs(state) == beliefs(rebuilt.infer_reference(p))
+
+
+@settings(max_examples=40, deadline=None)
+@given(s=scene, marks=st.integers(1, 3))
+def test_layouts_that_differ_in_entities_a_concept_does_not_match_share_its_code(s, marks):
+    """Entities of a type no element of a concept names (a world's edges coming into
+    view) make a new layout, but not new code for that concept: it is compiled once
+    for both, and both layouts' beliefs are the reference's."""
+    robots, objects = s
+    kb = KB.fork()
+    kb.add(
+        parse_text("(concept (marked ^id ?m) :elements ((marker ^id ?m ^distance ?d)) :veracity (/ ?d 9.0))").forms[0]
+    )
+    before = percepts(robots, objects)
+    after = {**before, "marker": [{"id": f"M{k}", "distance": 1.0 + k} for k in range(marks)]}
+    inference = Inference(kb)
+    first = inference.infer(before)
+    compiled = {name: c.fn for (name, _part), c in inference._codes.items()}
+    second = inference.infer(after)
+    assert second.layer is not first.layer  # another layout: its own layer
+    now = {name: c.fn for (name, _part), c in inference._codes.items() if name != "marked"}
+    assert now == {name: fn for name, fn in compiled.items() if name != "marked"}  # none compiled again
+    assert len(second.beliefs["marked"]) == marks
+    assert beliefs(first) == beliefs(inference.infer_reference(before))
+    assert beliefs(second) == beliefs(inference.infer_reference(after))
 
 
 CONTROL_KEYS = [(r, a) for r in ("R0", "R1") for a in ("move-rate", "turn-rate")]
