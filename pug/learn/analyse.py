@@ -747,20 +747,26 @@ def _line(fn, x: dict, var: str, lo: float, hi: float) -> tuple[float, float]:
     grid = [lo + step * k for k in range(GRID + 1)] + [x[var]]
     if lo <= 0.0 <= hi:
         grid.append(0.0)
-    scored = [(_value(fn, {**x, var: g}), g) for g in grid]
+    at = dict(x)  # one point moved along var: fn keeps nothing of the mapping it reads
+
+    def value(p: float) -> float:
+        at[var] = p
+        return _value(fn, at)
+
+    scored = [(value(p), p) for p in grid]
     v, g = max(scored)
     a, b = max(lo, g - step), min(hi, g + step)
     ratio = (math.sqrt(5) - 1) / 2
     for _ in range(30):  # golden section inside the best cell
         c, d = b - ratio * (b - a), a + ratio * (b - a)
-        fc, fd = _value(fn, {**x, var: c}), _value(fn, {**x, var: d})
+        fc, fd = value(c), value(d)
         # on a tie (a plateau beside a narrow peak) keep the side holding the best point
         if fc > fd or (fc == fd and g <= d):
             b = d
         else:
             a = c
     mid = (a + b) / 2
-    vm = _value(fn, {**x, var: mid})
+    vm = value(mid)
     return (vm, mid) if vm > v else (v, g)
 
 
