@@ -308,9 +308,14 @@ def fmt(files, check_only) -> None:
 @click.option("--kb", "kb_paths", multiple=True, type=click.Path(), help="Extra knowledge (repeatable).")
 @click.option("--no-learn", is_flag=True, help="Do not learn (use the knowledge as given).")
 @click.option("--max-cycles", type=click.IntRange(min=1), help="Cycle limit per instance.")
+@click.option(
+    "--resume",
+    is_flag=True,
+    help="Keep the rows a stopped sweep of the same family and options left in -o DIR; run the rest.",
+)
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
 @user_errors
-def sweep(family, count, seed, workers, scheduler, output, kb_paths, no_learn, max_cycles, quiet) -> None:
+def sweep(family, count, seed, workers, scheduler, output, kb_paths, no_learn, max_cycles, resume, quiet) -> None:
     """Run N instances of FAMILY (a .pug file or a bundled family's name), each learning
     from scratch, and report the outcomes.
 
@@ -333,24 +338,29 @@ def sweep(family, count, seed, workers, scheduler, output, kb_paths, no_learn, m
             Path(output).mkdir(parents=True, exist_ok=True)
         except OSError as e:
             raise PugError(None, f"cannot write results to {output}: {e.strerror}") from None
+    if resume and not output:
+        raise click.UsageError("--resume needs -o DIR, the folder of the sweep to resume")
     spec = sweeping.Spec(str(family), tuple(resolve(k, "kb") for k in kb_paths), seed, not no_learn, max_cycles)
     workers = workers or os.cpu_count() or 1
     console = Console(highlight=False)
-    log = sweeping.RowLog(Path(output)) if output else None
+    kept = [r for r in sweeping.resumed(spec, Path(output)) if r["instance"] < count] if resume else []
+    if output:
+        sweeping.write_record(spec, Path(output))
+    log = sweeping.RowLog(Path(output), kept) if output else None
 
     def terminated(_signum, _frame):
         raise sweeping.Terminated
 
     previous = signal.signal(signal.SIGTERM, terminated)
     try:
-        with _SweepProgress(f"sweep {Path(family).name}", count, quiet) as progress:
+        with _SweepProgress(f"sweep {Path(family).name}", count, quiet, kept) as progress:
 
             def done(got: list[dict]) -> None:
                 if log is not None:
                     log.add(got)
                 progress(got)
 
-            rows = sweeping.sweep(spec, count, workers=workers, scheduler=scheduler, progress=done)
+            rows = sweeping.sweep(spec, count, workers=workers, scheduler=scheduler, progress=done, finished=kept)
     except sweeping.Stopped as stop:
         if log is not None:
             log.close()
@@ -402,11 +412,15 @@ class _SweepProgress:
     """A sweep's progress on stderr, leaving stdout to the results table: a live bar on
     a terminal, else one plain line a chunk (a log file gets lines, not bar redraws)."""
 
-    def __init__(self, what: str, total: int, quiet: bool) -> None:
+    def __init__(self, what: str, total: int, quiet: bool, kept: list[dict] | None = None) -> None:
+        """`kept`: the rows a resumed sweep already has (counted from the start)."""
         import time
 
+        kept = kept or []
         self.what, self.total, self.quiet = what, total, quiet
-        self.done = self.achieved = self.collided = 0
+        self.done = len(kept)
+        self.achieved = sum(1 for r in kept if r["achieved"])
+        self.collided = sum(1 for r in kept if r["collisions"])
         self.start = time.perf_counter()
         self.bar = None
         if not quiet and sys.stderr.isatty():
@@ -415,7 +429,7 @@ class _SweepProgress:
 
             columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
             self.bar = Progress(*columns, console=Console(stderr=True, highlight=False))
-            self.task = self.bar.add_task(what, total=total)
+            self.task = self.bar.add_task(what, total=total, completed=self.done)
 
     def __enter__(self):
         if self.bar is not None:

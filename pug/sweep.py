@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import functools
+import hashlib
 import json
 import math
 import multiprocessing
@@ -136,12 +137,14 @@ def run_chunk(spec: Spec, indices: list[int]) -> list[dict]:
 # ---------------------------------------------------------------- the sweep
 
 
-def chunks(n: int, workers: int) -> list[list[int]]:
-    """About 32 chunks per worker, at most 25 instances each: instances vary a lot in
-    cost (an obstacle layout can take 50x the median), so small chunks keep the last
-    ones from leaving a worker idle, while per-chunk overhead stays negligible."""
-    size = max(1, min(25, math.ceil(n / max(1, workers * 32))))
-    return [list(range(k, min(n, k + size))) for k in range(0, n, size)]
+def chunks(n: int, workers: int, todo: list[int] | None = None) -> list[list[int]]:
+    """The instances 0..n-1 (or just those of `todo`), about 32 chunks per worker, at
+    most 25 instances each: instances vary a lot in cost (an obstacle layout can take
+    50x the median), so small chunks keep the last ones from leaving a worker idle,
+    while per-chunk overhead stays negligible."""
+    todo = list(range(n)) if todo is None else todo
+    size = max(1, min(25, math.ceil(len(todo) / max(1, workers * 32))))
+    return [todo[k : k + size] for k in range(0, len(todo), size)]
 
 
 class Stopped(Exception):
@@ -173,13 +176,16 @@ def sweep(
     workers: int = 1,
     scheduler: str | None = None,
     progress: Callable[[list[dict]], None] | None = None,
+    finished: Iterable[dict] = (),
 ) -> list[dict]:
     """Rows for instances 0..n-1, in order; `progress` gets each chunk's rows as it
-    finishes. Interrupted (KeyboardInterrupt, Terminated), it stops the workers and
-    raises Stopped with the rows finished so far."""
+    finishes. `finished`: rows of instances run before (a resumed sweep, `resumed`),
+    kept as they are; only the other instances run. Interrupted (KeyboardInterrupt,
+    Terminated), it stops the workers and raises Stopped with the rows so far."""
     _load(spec)  # report a bad family here, not from inside a worker
-    parts = chunks(n, workers)
-    rows: list[dict] = []
+    kept = {r["instance"]: r for r in finished if r["instance"] < n}
+    parts = chunks(n, workers, [k for k in range(n) if k not in kept])
+    rows: list[dict] = list(kept.values())
 
     def done(got: list[dict]) -> None:
         rows.extend(got)
@@ -228,6 +234,67 @@ def _on_dask(spec: Spec, parts, address: str, done: Callable[[list[dict]], None]
 
 
 MARGIN = 0.05  # the clearance (surface to surface) a plan should keep wherever gaps allow
+RECORD = "sweep.json"  # beside results.jsonl: which sweep its rows are from (`resumed`)
+
+
+def record(spec: Spec) -> dict:
+    """What a sweep's rows depend on: the seed, the options, and the contents of the
+    family's file and every knowledge file it loads (by SHA-256, so the same files
+    under other paths, or from another directory, are the same sweep)."""
+    _kb, _family, _sampler, kb_files = _load(spec)
+    files = dict.fromkeys([spec.family_file, *kb_files])
+    return {
+        "seed": spec.seed,
+        "learn": spec.learn,
+        "max_cycles": spec.max_cycles,
+        "knowledge": sorted(hashlib.sha256(Path(f).read_bytes()).hexdigest() for f in files),
+    }
+
+
+def write_record(spec: Spec, out: Path) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / RECORD).write_text(json.dumps(record(spec), indent=1) + "\n", encoding="utf-8")
+
+
+def resumed(spec: Spec, out: Path) -> list[dict]:
+    """The rows a sweep with the same record left in `out` (`pug sweep --resume`): every
+    complete line of its results.jsonl (a sweep killed mid-write may leave the last
+    one cut short) whose seed is the spec's seed plus its instance. Rows of another
+    sweep, or of the same family since a knowledge file changed, are a user error:
+    mixed, they would describe no one sweep."""
+    results, saved = out / "results.jsonl", out / RECORD
+    if not results.exists():
+        return []
+    if not saved.exists():
+        raise PugError(
+            Span(str(results), 1, 1), f"no {RECORD} beside these rows, so nothing says which sweep they are from"
+        )
+    try:
+        old = json.loads(saved.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise PugError(Span(str(saved), 1, 1), f"not a sweep record: {e}") from None
+    new = record(spec)
+    differ = [k for k in new if not isinstance(old, dict) or old.get(k) != new[k]]
+    if differ:
+        what = ", ".join("the knowledge files' contents" if k == "knowledge" else k for k in differ)
+        raise PugError(
+            Span(str(saved), 1, 1),
+            f"the rows here are from another sweep (not the same {what}); resume it with its own options,"
+            " or write to another folder",
+        )
+    rows = []
+    for line in results.read_text(encoding="utf-8").splitlines():
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if (
+            isinstance(row, dict)
+            and isinstance(row.get("instance"), int)
+            and row.get("seed") == spec.seed + row["instance"]
+        ):
+            rows.append(row)
+    return rows
 
 
 def _quantile(values: list[float], q: float) -> float:
@@ -278,9 +345,11 @@ class RowLog:
     """results.jsonl filled as chunks finish (each line flushed), so the rows run so far
     outlive a sweep that is killed; `write_results` rewrites it in instance order."""
 
-    def __init__(self, out: Path) -> None:
+    def __init__(self, out: Path, kept: Iterable[dict] = ()) -> None:
+        """`kept`: rows a resumed sweep starts from, written first."""
         out.mkdir(parents=True, exist_ok=True)
         self._fh = open(out / "results.jsonl", "w", encoding="utf-8")  # noqa: SIM115 (closed by close())
+        self.add(list(kept))
 
     def add(self, rows: list[dict]) -> None:
         for r in rows:

@@ -330,6 +330,35 @@ def test_a_stopped_sweep_keeps_the_rows_finished_so_far_and_says_so_in_one_line(
         assert len(list(csv.DictReader(fh))) == kept
 
 
+def test_a_resumed_sweep_runs_only_what_is_missing_and_gives_the_rows_of_one_run(tmp_path):
+    """`--resume`: the rows a stopped sweep left (its last line cut short, as a kill
+    mid-write leaves it) are kept and only the other instances run; the result is the
+    uninterrupted sweep's, in instance order. Rows of another sweep are refused."""
+    whole, out = tmp_path / "whole", tmp_path / "out"
+    args = ["sweep", "approach", "--n", "5", "--seed", "3", "--workers", "1"]
+    assert CliRunner().invoke(main, [*args, "-o", str(whole)]).exit_code == 0
+    assert CliRunner().invoke(main, ["sweep", "approach", "--n", "2", "--seed", "3", "-o", str(out)]).exit_code == 0
+    stopped = (out / "results.jsonl").read_text(encoding="utf-8")
+    (out / "results.jsonl").write_text(stopped + '{"instance": 2, "seed": 5, "achie', encoding="utf-8")
+    before = [json.loads(line)["cpu_s"] for line in stopped.splitlines()]
+    r = CliRunner().invoke(main, [*args, "-o", str(out), "--resume"])
+    assert r.exit_code == 0, r.output
+    # two kept, three run (chunks of one instance on one worker: a line each)
+    assert [line.split(": ")[1].split(" instances")[0] for line in r.stderr.splitlines()] == ["3/5", "4/5", "5/5"]
+    assert _rows_but_times(out) == _rows_but_times(whole)
+    assert [json.loads(line)["cpu_s"] for line in (out / "results.jsonl").read_text().splitlines()[:2]] == before
+    # another seed, or changed knowledge, is another sweep: refused, nothing overwritten
+    kb = tmp_path / "extra.pug"
+    kb.write_text("(concept (far ^id ?o) :elements ((object ^id ?o ^distance ?d)) :veracity (/ ?d 10.0))\n")
+    for other in (["--seed", "4"], ["--kb", str(kb)]):
+        r = CliRunner().invoke(main, [*args, *other, "-o", str(out), "--resume"])
+        assert r.exit_code == 2, r.output
+        assert r.stderr.startswith(f"{out / 'sweep.json'}:1:1: error: the rows here are from another sweep"), r.stderr
+    assert _rows_but_times(out) == _rows_but_times(whole)
+    r = CliRunner().invoke(main, [*args, "--resume"])
+    assert r.exit_code == 2 and "--resume needs -o DIR" in r.output
+
+
 def _rows_but_times(folder) -> list[dict]:
     rows = [json.loads(line) for line in (folder / "results.jsonl").read_text(encoding="utf-8").splitlines()]
     return [{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s")} for r in rows]
