@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 from pug import algebra
 from pug.errors import PugError
-from pug.expr import FunctionLibrary, compile_expr
+from pug.expr import _FAULTS, Compiled, FunctionLibrary, compile_expr
 from pug.learn import cache, interval
 from pug.learn.retrieve import Control, Retrieval
 from pug.learn.target import Target
@@ -771,8 +771,22 @@ def _line(fn, x: dict, var: str, lo: float, hi: float) -> tuple[float, float]:
 
 
 def _value(fn, env: dict) -> float:
-    v = _safe(fn, env)
-    return v if v is not None and math.isfinite(v) else -math.inf
+    """fn's value at env, -inf where it has none (a fault, NaN, an infinity, no number),
+    as `_safe` counts it. A maximisation asks thousands of times, so a compiled
+    expression's own function is called: its wrapper (`Compiled.__call__`) would walk
+    the expression again on a fault, to report where, only for the report to be dropped."""
+    if fn.__class__ is not Compiled:
+        v = _safe(fn, env)
+        return v if v is not None and math.isfinite(v) else -math.inf
+    try:
+        v = (fn._fn or fn.fn)(env)
+    except _FAULTS:  # what Compiled turns into a RuntimeFault, which _safe drops
+        return -math.inf
+    if v.__class__ is not float:
+        if not isinstance(v, (int, float)) or isinstance(v, bool):
+            return -math.inf
+        v = float(v)
+    return v if math.isfinite(v) else -math.inf  # NaN too: Compiled reports it as a fault
 
 
 def _safe(fn, env: dict) -> float | None:
