@@ -37,6 +37,9 @@ OTHER_COLOUR = "#777777"
 ROBOT_COLOUR = "#1f4e9c"
 COLLISION_COLOUR = "#d62728"
 THRESHOLD_COLOUR = "#444444"
+LEGEND_INSIDE = 14  # legend entries drawn inside the veracity panel; more go below the map
+LEGEND_ROWS = 40  # entries a legend column holds
+STRIP_ROWS = 8  # intentions in the 'ran' strip at full spacing
 
 
 def check_plot_path(path) -> str:
@@ -156,10 +159,16 @@ def plot_history(history: list[dict], *, title: str = "", world: str | None = No
         _draw_world(fig.add_subplot(), history, title, [])
         return fig
     if spatial:
-        fig = Figure(figsize=(13.0, 6.6))
-        grid = fig.add_gridspec(len(over_time), 2, width_ratios=(1.0, 1.15), height_ratios=[h for h, _ in over_time])
-        _draw_world(fig.add_subplot(grid[:, 0]), history, "", timeline.collisions)
-        axes = [fig.add_subplot(grid[k, 1]) for k in range(len(over_time))]
+        # as tall as the panels need (a long run may have run dozens of intentions);
+        # the world's map on the left, square, and below it a long legend
+        height = max(6.6, sum(h for h, _ in over_time) + 0.8)
+        fig = Figure(figsize=(13.0, height))
+        outer = fig.add_gridspec(1, 2, width_ratios=(1.0, 1.15))
+        left = outer[0, 0].subgridspec(2, 1, height_ratios=(5.8, max(0.01, height - 6.6)))
+        right = outer[0, 1].subgridspec(len(over_time), 1, height_ratios=[h for h, _ in over_time])
+        _draw_world(fig.add_subplot(left[0, 0]), history, "", timeline.collisions)
+        axes = [fig.add_subplot(right[k, 0]) for k in range(len(over_time))]
+        beside = fig.add_subplot(left[1, 0]) if height > 6.6 else None
     else:
         rows = [(1.6, None)] * max(1, len(entities)) + over_time
         fig = Figure(figsize=(8.0, sum(h for h, _ in rows) + 0.8))
@@ -173,6 +182,9 @@ def plot_history(history: list[dict], *, title: str = "", world: str | None = No
         axes = axes[max(1, len(entities)) :]
     for ax, (_h, draw) in zip(axes, over_time, strict=True):
         draw(ax)
+    if spatial and over_time:
+        _legend_below_the_map(axes[0], beside)
+    for ax in axes:
         ax.set_xlim(timeline.cycles[0], max(timeline.cycles[-1], timeline.cycles[0] + 1))  # one time axis
     for ax in axes[:-1]:
         ax.tick_params(labelbottom=False)
@@ -207,8 +219,9 @@ def _time_rows(t: Timeline) -> list[tuple[float, object]]:
         ax.set_ylim(-0.03, 1.03)
         ax.set_ylabel("veracity", fontsize=8)
         ax.grid(True, color="#e6e6e6", linewidth=0.6)
-        ax.legend(loc="lower right", fontsize=6, ncol=1, framealpha=0.8)
+        ax.legend(loc="lower right", fontsize=6, ncol=1 + (entries - 1) // LEGEND_ROWS, framealpha=0.8)
 
+    entries = len(t.goals) + len(t.affordances) + (t.threshold is not None)
     if t.goals or t.affordances:
         rows.append((2.2, veracities))
     for name, values in t.controls.items():
@@ -231,8 +244,24 @@ def _time_rows(t: Timeline) -> list[tuple[float, object]]:
         ax.set_yticks([])
         ax.set_ylabel("ran", fontsize=8)
 
-    rows.append((0.35 + 0.45 * max(1, len(t.ran)), strip))
+    n = max(1, len(t.ran))  # a row each, closer together past STRIP_ROWS
+    rows.append((0.35 + 0.45 * min(n, STRIP_ROWS) + 0.22 * max(0, n - STRIP_ROWS), strip))
     return rows
+
+
+def _legend_below_the_map(panel, space) -> None:
+    """A legend too long for the veracity panel (a run that planned dozens of
+    intentions) moves below the world's map, where the figure has room, in columns."""
+    if space is not None:
+        space.axis("off")
+    legend = panel.get_legend()
+    handles, labels = panel.get_legend_handles_labels()
+    if legend is None or space is None or len(labels) <= LEGEND_INSIDE:
+        return
+    legend.remove()
+    space.legend(
+        handles, labels, loc="upper center", fontsize=6, ncol=1 + (len(labels) - 1) // LEGEND_ROWS, frameon=False
+    )
 
 
 def _spans(cycles: list[int]) -> list[tuple[int, int]]:

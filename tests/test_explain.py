@@ -345,6 +345,37 @@ def test_plot_titles_the_outcome_and_shows_veracities_controls_and_who_ran(pug_c
     assert "(advance-to R1 O1)" in svg and "(back-to R1 O2)" in svg  # a strip each
 
 
+def test_a_long_runs_plot_gives_every_intention_its_row_and_its_legend_entry_room():
+    """A run that planned dozens of intentions (a corridor's detours): the figure grows
+    so each gets a row of the 'ran' strip, and the legend of their affordances moves
+    below the world's map instead of covering the veracity panel."""
+    from pug.plot import LEGEND_INSIDE, Timeline, plot_history
+
+    names = [f"(skill-{k} R1 O{k})" for k in range(30)]
+    records = [{"type": "header", "options": {"threshold": 0.99}}]
+    for c in range(60):
+        records.append(
+            {
+                "type": "cycle",
+                "cycle": c,
+                "entities": {"R1": {"x": 1.0 + 0.05 * c, "y": 2.0, "heading": 0.0, "radius": 0.15}},
+                "goals": [{"goal": "(robot-at ^id (R1 T))", "veracity": c / 60}],
+                "affordances": {n: 0.5 for n in names[c // 2 : c // 2 + 3]},
+                "intentions": names[c // 2 : c // 2 + 2],
+                "controls": {"R1": {"move-rate": 0.1}},
+            }
+        )
+    t = Timeline.of(records)
+    fig = plot_history(t.history, title="long", world="rover2d", timeline=t)
+    assert fig.get_figheight() > 6.6
+    legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+    assert len(legends) == 1 and len(legends[0].get_texts()) == 1 + 30 + 1 > LEGEND_INSIDE
+    veracity = next(ax for ax in fig.axes if ax.get_ylabel() == "veracity")
+    assert veracity.get_legend() is None
+    strip = next(ax for ax in fig.axes if ax.get_ylabel() == "ran")
+    assert {text.get_text() for text in strip.texts} == set(names)
+
+
 def test_plot_of_a_process_world_shows_every_entity(pug_cli, tmp_path):
     plot = tmp_path / "c.svg"
     ran = pug_cli("run", SCENARIOS / "cart.pug", "-q", "--plot", plot)
