@@ -343,7 +343,13 @@ def sweep(family, count, seed, workers, scheduler, output, kb_paths, no_learn, m
     spec = sweeping.Spec(str(family), tuple(resolve(k, "kb") for k in kb_paths), seed, not no_learn, max_cycles)
     workers = workers or os.cpu_count() or 1
     console = Console(highlight=False)
-    kept = [r for r in sweeping.resumed(spec, Path(output)) if r["instance"] < count] if resume else []
+    kept = sweeping.resumed(spec, Path(output)) if resume else []
+    beyond = [r["instance"] for r in kept if r["instance"] >= count]
+    if beyond:  # rewriting results.jsonl for --n instances would drop them
+        raise click.UsageError(
+            f"{Path(output) / 'results.jsonl'} holds instances up to {max(beyond)}: resume with --n {max(beyond) + 1}"
+            " or more, or write to another folder"
+        )
     if output:
         sweeping.write_record(spec, Path(output))
     log = sweeping.RowLog(Path(output), kept) if output else None

@@ -355,6 +355,10 @@ def test_a_resumed_sweep_runs_only_what_is_missing_and_gives_the_rows_of_one_run
         assert r.exit_code == 2, r.output
         assert r.stderr.startswith(f"{out / 'sweep.json'}:1:1: error: the rows here are from another sweep"), r.stderr
     assert _rows_but_times(out) == _rows_but_times(whole)
+    # fewer instances than the folder holds would drop rows: refused
+    r = CliRunner().invoke(main, ["sweep", "approach", "--n", "4", "--seed", "3", "-o", str(out), "--resume"])
+    assert r.exit_code == 2 and "holds instances up to 4: resume with --n 5 or more" in r.output
+    assert _rows_but_times(out) == _rows_but_times(whole)
     r = CliRunner().invoke(main, [*args, "--resume"])
     assert r.exit_code == 2 and "--resume needs -o DIR" in r.output
 
