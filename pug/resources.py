@@ -96,8 +96,10 @@ def resolve(name: str, folder: str, sub: str = "") -> str:
             return str(from_name(name))  # a missing one is reported by the loader
         except ValueError as exc:
             raise PugError(None, f"'{name}': {exc}") from None
-    if Path(name).exists() or name.endswith(".pug"):
-        return name  # a path: a missing one is reported by the loader, at FILE:1:1
+    if Path(name).is_file() or name.endswith(".pug"):
+        # a path: a missing one is reported by the loader, at FILE:1:1. A folder is not
+        # one: `pug sweep corridor -o corridor --resume` means the family, not its results
+        return name
     found = bundled(f"{folder}/{sub}/{name}.pug" if sub else f"{folder}/{name}.pug")
     if found.is_file():
         return str(found)  # also a name inside a bundled folder: "families/approach"

@@ -363,6 +363,16 @@ def test_a_resumed_sweep_runs_only_what_is_missing_and_gives_the_rows_of_one_run
     assert r.exit_code == 2 and "--resume needs -o DIR" in r.output
 
 
+def test_a_folder_named_like_a_bundled_family_does_not_hide_it(tmp_path, monkeypatch):
+    """`pug sweep approach -o approach`, then the same with --resume from where the
+    results folder now is: the family is still the bundled one."""
+    monkeypatch.chdir(tmp_path)
+    args = ["sweep", "approach", "--n", "2", "--workers", "1", "-q", "-o", "approach"]
+    assert CliRunner().invoke(main, args).exit_code == 0
+    r = CliRunner().invoke(main, [*args, "--resume"])
+    assert r.exit_code == 0, r.output
+
+
 def _rows_but_times(folder) -> list[dict]:
     rows = [json.loads(line) for line in (folder / "results.jsonl").read_text(encoding="utf-8").splitlines()]
     return [{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s")} for r in rows]
