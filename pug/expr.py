@@ -131,6 +131,15 @@ class Compiled:
             self._fn = _build(f"def _f(_e):\n    return {body}\n", gen.consts)
         return self._fn
 
+    def quiet(self, env: Mapping) -> object:
+        """The value, or None where evaluating faults: for a caller that drops faults
+        (the learner's maximiser), without `__call__`'s walk to report where. NaN is
+        returned as it is."""
+        try:
+            return (self._fn or self.fn)(env)
+        except _FAULTS:
+            return None
+
     def __call__(self, env: Mapping) -> object:
         try:
             value = (self._fn or self.fn)(env)

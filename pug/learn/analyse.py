@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 from pug import algebra
 from pug.errors import PugError
-from pug.expr import _FAULTS, Compiled, FunctionLibrary, compile_expr
+from pug.expr import Compiled, FunctionLibrary, compile_expr
 from pug.learn import cache, interval
 from pug.learn.retrieve import Control, Retrieval
 from pug.learn.target import Target
@@ -778,10 +778,7 @@ def _value(fn, env: dict) -> float:
     if fn.__class__ is not Compiled:
         v = _safe(fn, env)
         return v if v is not None and math.isfinite(v) else -math.inf
-    try:
-        v = (fn._fn or fn.fn)(env)
-    except _FAULTS:  # what Compiled turns into a RuntimeFault, which _safe drops
-        return -math.inf
+    v = fn.quiet(env)  # None where Compiled would raise a RuntimeFault, which _safe drops
     if v.__class__ is not float:
         if not isinstance(v, (int, float)) or isinstance(v, bool):
             return -math.inf
