@@ -241,13 +241,18 @@ def record(spec: Spec) -> dict:
     """What a sweep's rows depend on: the seed, the options, and the contents of the
     family's file and every knowledge file it loads (by SHA-256, so the same files
     under other paths, or from another directory, are the same sweep)."""
-    _kb, _family, _sampler, kb_files = _load(spec)
+    kb, _family, _sampler, kb_files = _load(spec)
     files = dict.fromkeys([spec.family_file, *kb_files])
+
+    def text(f: str) -> bytes:  # as loaded (the worker's cwd may have changed since)
+        loaded = kb.sources.get(f)
+        return loaded.encode("utf-8") if loaded is not None else Path(f).read_bytes()
+
     return {
         "seed": spec.seed,
         "learn": spec.learn,
         "max_cycles": spec.max_cycles,
-        "knowledge": sorted(hashlib.sha256(Path(f).read_bytes()).hexdigest() for f in files),
+        "knowledge": sorted(hashlib.sha256(text(f)).hexdigest() for f in files),
     }
 
 
