@@ -260,7 +260,7 @@ class Agent:
         planned, trees, state = self._plan(percepts, state)
         self._failing_before = self._failing_now
         # §3.3, first principle: an intention whose affordance is 0 does not execute
-        affordances = {i: self.processor.skills[i.skill].affordance(i, state) for i in planned}
+        affordances = self.motion.affordances  # (the plan's, worked out in the state it planned in)
         intentions = [i for i in planned if affordances[i] > 0.0]
         controls = self.processor.controls(intentions, state)
         traced = self.bus.wants(PLAN)

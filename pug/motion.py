@@ -184,6 +184,7 @@ class MotionPlanner:
         self._harmless = False  # whether the plan just made was simulated this cycle with no harm
         self._candidates: list[tuple] = []  # (value, set, trajectory) this cycle's search judged
         self.vetoed: list[Intention] = []  # the last plan refused for predicted contact, else []
+        self.affordances: dict[Intention, float] = {}  # the last plan's, in the state it was planned in
         self.detour: Goal | None = None  # pursued in the goal's place while progress is blocked
         self.tried: set[Goal] = set()  # detours reached or abandoned: never taken again
         self._cancelled = 0  # cycles in a row the plan returned drove controls that cancel
@@ -206,6 +207,7 @@ class MotionPlanner:
         return trajectory.utility + PROGRESS_WEIGHT * progress
 
     def plan(self, trees: list[GoalNode], state: BeliefState) -> list[Intention]:
+        """The intentions to run this cycle; their affordances are left in `affordances`."""
         self._harmless, self._candidates = False, []
         chosen = self._plan(trees, state)
         self.vetoed = []
@@ -218,7 +220,9 @@ class MotionPlanner:
                 if side not in self._told:
                     self.on_side(side)
         self._told = held
-        self._cancel_parts = self._cancels(chosen, state)  # read by _blocked and _give_way
+        skills = self.processor.skills
+        self.affordances = {i: skills[i.skill].affordance(i, state) for i in chosen}
+        self._cancel_parts = self._cancels(chosen, state, self.affordances)  # read by _blocked and _give_way
         self._cancelled = self._cancelled + 1 if self._cancel_parts else 0
         return chosen
 
@@ -470,7 +474,7 @@ class MotionPlanner:
         """A plan that goes nowhere: it stalls, or its controls cancel now."""
         return self._stalls(trajectory, state, goals) or bool(self._cancels(intentions, state))
 
-    def _cancels(self, intentions, state: BeliefState) -> dict:
+    def _cancels(self, intentions, state: BeliefState, affordances: dict | None = None) -> dict:
         """The controls that the intentions, run now, drive opposite ways so that they
         take away more than half of each other's effect (the stop rule's test,
         `stops.cancelling`), while no other control acts: key -> [(intention, value)].
@@ -479,12 +483,21 @@ class MotionPlanner:
         simulation shows a little progress every cycle that never adds up to arriving;
         it is judged as going nowhere, so another side is taken (`_unstall`)."""
         skills = self.processor.skills
+        if affordances is None:
+            affordances = {i: skills[i.skill].affordance(i, state) for i in intentions}
+        running = [i for i in intentions if affordances[i] > 0.0]
+        attrs: set = set()
+        for i in running:  # controls cancel only where two intentions drive one
+            mine = skills[i.skill].control_attrs
+            if not attrs.isdisjoint(mine):
+                break
+            attrs |= mine
+        else:
+            return {}
         parts: dict[tuple, list] = {}
-        for i in intentions:
-            cskill = skills[i.skill]
-            if cskill.affordance(i, state) > 0.0:
-                for ident, attr, value in cskill.control_values(i, state):
-                    parts.setdefault((ident, attr), []).append((i, value))
+        for i in running:
+            for ident, attr, value in skills[i.skill].control_values(i, state):
+                parts.setdefault((ident, attr), []).append((i, value))
         cancel = cancelling(parts)
         if not cancel or any(k not in cancel and abs(sum(v for _i, v in p)) > ZERO for k, p in parts.items()):
             return {}  # nothing cancels, or another control acts (a turn while the moves cancel)

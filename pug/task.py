@@ -23,6 +23,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from pug.beliefs import BeliefState, bind_all, clamp01, instantiate, match_elements
+from pug.expr import _build
 from pug.state import Goal, Intention, StateProcessor, goal_of
 
 MAX_DEPTH = 6
@@ -80,6 +81,7 @@ class _Plan:
     key: tuple  # (goals, threshold, the layer the state was inferred by)
     trees: list[GoalNode]
     checks: list[tuple]
+    replay: Callable[[BeliefState], bool] | None = None  # the checks as code, once replayed (straight_replay)
 
 
 # learner hook: (goal, state, excluded (entity id, attribute) controls, where) -> learned anything?
@@ -129,7 +131,7 @@ class TaskPlanner:
         self.learned = False
         key = (tuple(goals), threshold, state.layer)
         last = self._last
-        if last is not None and last.key == key and state.layer is not None and self._replay(last.checks, state):
+        if last is not None and last.key == key and state.layer is not None and self._replayed(last, state):
             self.reused += 1
             return last.trees
         self._last = None
@@ -142,9 +144,22 @@ class TaskPlanner:
             self._last = _Plan(key, trees, checks)
         return trees
 
+    def _replayed(self, last: _Plan, state: BeliefState) -> bool:
+        """Whether the last plan's outcomes hold again (its trees refreshed if so). Its
+        checks become code once they have held: a tree that breaks mostly breaks on the
+        next cycle, and compiling it then would be wasted."""
+        if last.replay is not None:
+            return last.replay(state)
+        if not self._replay(last.checks, state):
+            return False
+        last.replay = straight_replay(self, last.checks)
+        return True
+
     def _replay(self, checks: list[tuple], state: BeliefState) -> bool:
         """Whether every recorded outcome holds in `state`; if so the trees' veracities
-        and affordances are refreshed and their retrieval failures reported again."""
+        and affordances are refreshed and their retrieval failures reported again. The
+        reference for `straight_replay`'s code, which plan() runs (tests/test_reuse.py
+        holds the two equal)."""
         failures = []
         for check in checks:
             kind = check[0]
@@ -160,10 +175,8 @@ class TaskPlanner:
                 affordances = self._scores(candidates, state)
                 if self._classes(affordances) != classes:
                     return False
-                if kept is not None:  # two candidates share controls: the better one runs
-                    runnable = [(a, i) for a, i in zip(affordances, candidates, strict=True) if a > 0.0]
-                    if [i for _a, i in self._best_per_control(runnable)] != kept:
-                        return False
+                if kept is not None and self._kept(candidates, affordances) != kept:
+                    return False  # two candidates share controls: the better one runs
                 by_intention = dict(zip(candidates, affordances, strict=True))
                 for opt in nodes:
                     opt.affordance = by_intention[opt.intention]
@@ -441,6 +454,11 @@ class TaskPlanner:
         keys = [self.controls_of(i) for i in candidates]
         return len(set(keys)) < len(keys)
 
+    def _kept(self, candidates: list[Intention], affordances: list[float]) -> list[Intention]:
+        """The runnable candidates, the better one of each set of shared controls."""
+        runnable = [(a, i) for a, i in zip(affordances, candidates, strict=True) if a > 0.0]
+        return [i for _a, i in self._best_per_control(runnable)]
+
     def _best_per_control(self, scored: list[tuple[float, Intention]]) -> list[tuple[float, Intention]]:
         """Among runnable intentions for one goal, keep the one with the highest
         affordance per set of controls (ties: definition order)."""
@@ -450,3 +468,113 @@ class TaskPlanner:
             if key not in best or a > best[key][0]:
                 best[key] = (a, i)
         return list(best.values())
+
+
+def straight_replay(planner: TaskPlanner, checks: list[tuple]) -> Callable[[BeliefState], bool]:
+    """`planner._replay(checks, state)` as one generated function of the state: each
+    goal's veracity and each candidate's affordance read straight off the belief
+    tables (the conjunction rule of `CSkill.affordance`, unrolled where its plan is
+    table look-ups), and every recorded outcome compared with a constant, in the
+    order the reference meets them, so a replay that fails stops where it does."""
+    consts: dict[str, object] = {"PL": planner}
+    skills = planner.processor.skills
+
+    def const(value: object) -> str:
+        name = f"K{len(consts)}"
+        consts[name] = value
+        return name
+
+    body: list[str] = []
+    fails: list[tuple] = []
+
+    def read(predicate: str, ident: object, out: str, missing: str, negated: bool) -> None:
+        body.append(f"T = B.get({const(predicate)})")
+        body.append(f"b = T.get({const(ident)}) if T else None")
+        if negated:
+            body.append(f"{out} = 1.0 - b.veracity if b is not None else {missing}")
+        else:
+            body.append(f"{out} = b.veracity if b is not None else {missing}")
+
+    for check in checks:
+        kind = check[0]
+        if kind == "v":  # the goal's veracity on the recorded side of its threshold
+            _, goal, threshold, below, node = check
+            read(goal.predicate, goal.id, "v", "0.0", False)
+            if goal.negated:
+                body.append("v = 1.0 - v")
+            body.append(f"if {'not ' if below else ''}v < {const(threshold)}: return False")
+            if node is not None:
+                body.append(f"{const(node)}.veracity = v")
+        elif kind == "score":  # every candidate's affordance in its recorded class
+            _, candidates, classes, kept, nodes = check
+            names = []
+            for j, i in enumerate(candidates):
+                a = f"a{len(body)}_{j}"
+                names.append(a)
+                plan = skills[i.skill].lookups(i)
+                if plan is None:
+                    body.append(f"{a} = {const(skills[i.skill].affordance)}({const(i)}, state)")
+                    continue
+                # a missing belief that is not negated makes the conjunction 0: as a
+                # veracity of 0 it does too, the minimum never rising again
+                body.append("m = 1.0")
+                for predicate, ident, negated in plan:
+                    read(predicate, ident, "w", "1.0" if negated else "0.0", negated)
+                    body.append("if w < m: m = w")
+                body.append(f"{a} = m if m > 0.0 else 0.0")
+            tests = []
+            for a, (runs, partial) in zip(names, classes, strict=True):
+                tests.append(f"not {a} > 0.0" if runs else f"{a} > 0.0")
+                tests.append(
+                    f"not {a} < {const(planner.threshold)}" if partial else f"{a} < {const(planner.threshold)}"
+                )
+            if tests:
+                body.append(f"if {' or '.join(tests)}: return False")
+            if kept is not None:
+                body.extend(_kept_lines(planner, candidates, classes, kept, names))
+            last = {i: a for i, a in zip(candidates, names, strict=True)}  # the reference's dict keeps the last
+            for opt in nodes:
+                body.append(f"{const(opt)}.affordance = {last[opt.intention]}")
+        elif kind == "retrieve":
+            _, goal, used, own, candidates = check
+            body.append(
+                f"if PL.retrieve({const(goal)}, state, {const(used)}, {const(own)}) != {const(candidates)}: return False"
+            )
+        elif kind == "parts":
+            _, goal, threshold, outcome = check
+            body.append(
+                f"if PL._parts_outcome(PL.parts({const(goal)}, state), {const(threshold)}) != {const(outcome)}:"
+                " return False"
+            )
+        else:  # ("fail", goal, where): reported again once every outcome held
+            fails.append(check[1:])
+    if fails:
+        body.append("report = PL.on_failure")
+        body.append("if report is not None:")
+        body.extend(f"    report({const(goal)}, {const(where)})" for goal, where in fails)
+    source = "def _replay(state):\n    B = state.beliefs\n" + "".join(f"    {line}\n" for line in body)
+    return _build(source + "    return True\n", consts, "_replay")
+
+
+def _kept_lines(planner: TaskPlanner, candidates, classes, kept, names) -> list[str]:
+    """`planner._kept(candidates, affordances) == kept` as code, once the classes have
+    held: which candidates run is then fixed, and so are the groups sharing controls
+    and their order; only each group's winner is left to the affordances, found as
+    `_best_per_control` finds it (the first of the highest)."""
+    groups: dict[frozenset, list[int]] = {}
+    for j, (runs, _partial) in enumerate(classes):
+        if runs:
+            groups.setdefault(planner.controls_of(candidates[j]), []).append(j)
+    if len(groups) != len(kept):
+        return ["return False"]  # (never recorded so: the reference's list differs)
+    lines = []
+    for members, winner in zip(groups.values(), kept, strict=True):
+        wins = [t for t, j in enumerate(members) if candidates[j] == winner]
+        if not wins:
+            return ["return False"]
+        if len(members) == 1:
+            continue
+        lines.append(f"m = {names[members[0]]}; w = 0")
+        lines.extend(f"if {names[j]} > m: m = {names[j]}; w = {t}" for t, j in enumerate(members) if t)
+        lines.append(f"if {' and '.join(f'w != {t}' for t in wins)}: return False")
+    return lines

@@ -171,7 +171,7 @@ def test_controls_that_cancel_block_progress_before_the_stop_rule_ends_the_run(m
     agent, planner, state, trees = at_first_search()
     monkeypatch.setattr(planner, "_still_valid", lambda *args: [])
     key = ("R1", "move-rate")
-    monkeypatch.setattr(planner, "_cancels", lambda intentions, _s: {key: [(i, 0.1) for i in intentions]})
+    monkeypatch.setattr(planner, "_cancels", lambda intentions, _s, _a=None: {key: [(i, 0.1) for i in intentions]})
     chosen = []
     choose = planner._choose_detour
     monkeypatch.setattr(planner, "_choose_detour", lambda *a: chosen.append(choose(*a)) or chosen[-1])

@@ -3,12 +3,16 @@ predicted reuses that trajectory, shifted by a step, and equals a fresh one."""
 
 from __future__ import annotations
 
+from collections import Counter
+from pathlib import Path
+
 import pytest
 from layouts import at_first_search, make_searches_fail
 
+from pug import task
 from pug.session import bundled, make_session
 from pug.simulate import Simulator
-from pug.task import TaskPlanner
+from pug.task import GoalNode, TaskPlanner
 
 
 def _planning_state():
@@ -233,3 +237,105 @@ def test_a_tree_is_expanded_afresh_when_an_affordance_changes_its_class():
         for t in TaskPlanner(agent.processor, threshold=agent.threshold).plan(agent.goals, now, agent.threshold)
     ]
     assert [_tree(t) for t in after] != [_tree(t) for t in before]
+
+
+# ------------------------------------------------------------ the task plan's replay
+
+DOMAINS = sorted((Path(__file__).parent / "domains").glob("*.pug"))
+
+
+def _replayed_nodes(checks: list[tuple]) -> list:
+    return [c[4] for c in checks if c[0] == "v" and c[4] is not None] + [
+        n for c in checks if c[0] == "score" for n in c[4]
+    ]
+
+
+def _node_values(nodes: list) -> list[str]:
+    # repr: a NaN veracity must come out NaN on both paths
+    return [repr(n.veracity if isinstance(n, GoalNode) else n.affordance) for n in nodes]
+
+
+def _cross_checked(monkeypatch) -> Counter:
+    """Every replay runs the reference first, then the straight-line code, which must
+    agree on the outcome and leave every node it refreshes with the same value."""
+    kinds: Counter = Counter()
+    straight = task.straight_replay
+
+    def checked(planner, checks):
+        fast = straight(planner, checks)
+        nodes = _replayed_nodes(checks)
+
+        def replay(state):
+            report, planner.on_failure = planner.on_failure, None  # report failures once
+            try:
+                want = planner._replay(checks, state)
+            finally:
+                planner.on_failure = report
+            want_values = _node_values(nodes)
+            got = fast(state)
+            assert got == want, [c[0] for c in checks]
+            assert _node_values(nodes) == want_values
+            kinds.update(c[0] + ("-negated" if c[0] == "v" and c[1].negated else "") for c in checks)
+            kinds["held" if got else "broke"] += 1
+            return got
+
+        return replay
+
+    monkeypatch.setattr(task, "straight_replay", checked)
+    return kinds
+
+
+SPIN = """(include "{dial}")
+
+(skill (spin ?d)
+  :elements ((dial ^id ?d ^twist ?u))
+  :control ((dial ^id ?d ^twist 0.2))
+  :target (dial-set ^id ?d))
+"""
+
+
+@pytest.mark.parametrize(
+    "scenario, kbs, learn, kind",
+    [
+        (bundled("scenarios/turn-and-approach.pug"), [bundled("kb/rover-skills.pug")], False, "score"),
+        (bundled("scenarios/avoid-obstacles.pug"), [bundled("kb/rover-skills.pug")], False, "score"),
+        (bundled("scenarios/avoid-obstacles.pug"), [bundled("kb/rover.pug")], True, "score"),
+        # a skill whose :elements read a dynamic attribute (the twist it sets): its
+        # instances are retrieved again on every replay
+        (Path(__file__).parent / "domains" / "dial.pug", ["spin"], False, "retrieve"),
+        # no skill and no learner: the retrieval failure is reported again on every replay
+        (Path(__file__).parent / "domains" / "dial.pug", [], False, "fail"),
+    ],
+    ids=["turn-and-approach", "obstacles-hand", "obstacles-learning", "dynamic-elements", "no-skill"],
+)
+def test_the_straight_replay_equals_the_reference(monkeypatch, tmp_path, scenario, kbs, learn, kind):
+    kinds = _cross_checked(monkeypatch)
+    if kbs == ["spin"]:
+        kbs = [tmp_path / "spin.pug"]
+        kbs[0].write_text(SPIN.format(dial=scenario.as_posix()))
+    failures = []
+    session = make_session(scenario, kbs, learn=learn)
+    report = session.agent.task.on_failure
+    session.agent.task.on_failure = lambda goal, where: failures.append(session.agent.cycle) or report(goal, where)
+    session.agent.run()
+    assert kinds["held"] > 20 and kinds[kind] > 20
+    if kind == "fail":  # reported once a cycle, not twice by the check above
+        assert len(failures) > 20 and len(failures) == len(set(failures))
+
+
+def _domain_cases(every: int):
+    out = []
+    for n, path in enumerate(DOMAINS):
+        marks = [] if n % every == 0 else [pytest.mark.slow]
+        out.append(pytest.param(path, id=path.stem, marks=marks))
+    return out
+
+
+@pytest.mark.parametrize("domain", _domain_cases(every=8))
+def test_the_straight_replay_equals_the_reference_on_the_domains(monkeypatch, domain):
+    """Learning from scratch, so replays meet learned skills, negated goals and
+    composite goals' parts, as the domains have them (over all 166 domains: 6,171
+    replays, 675 of them broken; a few domains never replay, relearning every cycle
+    until their goal holds)."""
+    _cross_checked(monkeypatch)
+    make_session(domain, [], learn=True).agent.run()

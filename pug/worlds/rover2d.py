@@ -89,8 +89,8 @@ class Rover2D:
                 row["distance"], row["angle"] = egocentric(robot, o)
             objects.setdefault(o["_etype"], []).append(row)
         if robot is not None:
-            edges = [{"id": ident, **edge_percept(robot, ident)} for ident in EDGES]
-            objects["edge"] = [e for e in edges if e["distance"] <= EDGE_RANGE]
+            edges = ((ident, edge_percept(robot, ident)) for ident in EDGES)
+            objects["edge"] = [{"id": ident, **e} for ident, e in edges if e["distance"] <= EDGE_RANGE]
         return {"robot": robots, **objects}
 
     # ------------------------------------------------------------ action
