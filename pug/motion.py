@@ -487,11 +487,11 @@ class MotionPlanner:
             affordances = {i: skills[i.skill].affordance(i, state) for i in intentions}
         running = [i for i in intentions if affordances[i] > 0.0]
         attrs: set = set()
-        for i in running:  # controls cancel only where two intentions drive one
-            mine = skills[i.skill].control_attrs
-            if not attrs.isdisjoint(mine):
+        for i in running:  # controls cancel only where two pulls drive one attribute
+            cskill = skills[i.skill]
+            if cskill.drives_an_attr_twice or not attrs.isdisjoint(cskill.control_attrs):
                 break
-            attrs |= mine
+            attrs |= cskill.control_attrs
         else:
             return {}
         parts: dict[tuple, list] = {}

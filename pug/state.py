@@ -133,6 +133,7 @@ class CSkill:
         self.controls = tuple(c for p in skill.control for c in CControl.of(p, kb, inference.library))
         self.target = skill.target
         self.control_attrs = frozenset(c.attr for c in self.controls)
+        self.drives_an_attr_twice = len(self.control_attrs) < len(self.controls)  # its own pulls may cancel
         self.needs_condition_bindings = _condition_only_vars(skill) & _control_inputs(skill) != set()
         pattern = skill.target.pattern if isinstance(skill.target, ast.Not) else skill.target
         # matches a goal's ^id against the target's, binding the head's variables

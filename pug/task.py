@@ -190,8 +190,8 @@ class TaskPlanner:
                     return False
             else:  # ("fail", goal, where)
                 failures.append(check[1:])
-        if self.on_failure is not None:
-            for goal, where in failures:
+        for goal, where in failures:
+            if self.on_failure is not None:
                 self.on_failure(goal, where)
         return True
 
@@ -548,10 +548,8 @@ def straight_replay(planner: TaskPlanner, checks: list[tuple]) -> Callable[[Beli
             )
         else:  # ("fail", goal, where): reported again once every outcome held
             fails.append(check[1:])
-    if fails:
-        body.append("report = PL.on_failure")
-        body.append("if report is not None:")
-        body.extend(f"    report({const(goal)}, {const(where)})" for goal, where in fails)
+    for goal, where in fails:  # the hook read for each, as the reference reads it
+        body.append(f"if PL.on_failure is not None: PL.on_failure({const(goal)}, {const(where)})")
     source = "def _replay(state):\n    B = state.beliefs\n" + "".join(f"    {line}\n" for line in body)
     return _build(source + "    return True\n", consts, "_replay")
 

@@ -207,3 +207,29 @@ def test_backing_off_never_keeps_a_plan_predicted_to_make_contact():
     planner._skip, planner._searched_base = 4, base
     planner.plan(trees, state)  # a plan at worst a near miss is kept while backing off
     assert searched == [1] and planner.committed == safe
+
+
+WOBBLE = """(include "{dial}")
+
+(skill (wobble ?d)
+  :elements ((dial ^id ?d))
+  :control ((dial ^id ?d ^twist 0.5) (dial ^id ?d ^twist -0.4))
+  :target (dial-set ^id ?d))
+"""
+
+
+def test_one_intention_pulling_one_control_both_ways_is_seen_to_cancel(tmp_path):
+    """Two :control patterns of one skill on the same attribute, opposite ways: the
+    motion planner's cancel test sees them as it sees two intentions' pulls."""
+    from pathlib import Path
+
+    from pug.session import make_session
+
+    dial = Path(__file__).parent / "domains" / "dial.pug"
+    kb = tmp_path / "wobble.pug"
+    kb.write_text(WOBBLE.format(dial=dial.as_posix()))
+    agent = make_session(dial, [kb], learn=False).agent
+    agent.step()
+    parts = agent.motion._cancel_parts
+    assert list(parts) == [("D1", "twist")]
+    assert [v for _i, v in parts[("D1", "twist")]] == [0.5, -0.4]
