@@ -28,6 +28,8 @@ class Trajectory:
     states: list[BeliefState]
     utility: float
     negatives: list[tuple[int, Belief]] = field(default_factory=list)  # (step, belief with utility < 0)
+    start: BeliefState | None = field(default=None, repr=False, compare=False)  # the state it was stepped from
+    tables: tuple = field(default=(), repr=False, compare=False)  # that state's belief tables then
 
     def first_negatives(self) -> list[Belief]:
         """Distinct negative-utility beliefs, in the order they are first predicted."""
@@ -55,6 +57,7 @@ class Simulator:
         self._needs: dict[tuple, tuple] = {}
         self._recent: dict[tuple, Trajectory] = {}  # the last trajectory of each intention set
         self.reused = 0  # rollouts that reused the last one, shifted by a step
+        self.again = 0  # rollouts asked again from the same state, answered by the last
         self.composed = 0  # steps not done by the layout's advance code (its layout had none)
 
     def needs(self, intentions: Sequence[Intention], goals: Sequence[Goal] = ()) -> tuple[frozenset[str], frozenset]:
@@ -121,7 +124,10 @@ class Simulator:
         whose first predicted successor is, to REUSE_TOLERANCE, this `state` (the world
         did what the model said), that trajectory is shifted by one step and only its
         new last state is simulated: planning does not repeat itself while the robot
-        follows its own predictions."""
+        follows its own predictions. The same intentions asked again from the very
+        same state with the same belief tables (`Inference.complete` fills a state in
+        place) get the trajectory they got, which stepping again would rebuild state
+        for state."""
         h = horizon or self.horizon
         key = (tuple(intentions), tuple(goals), threshold, h)
         needs = self.needs(intentions, goals)
@@ -129,7 +135,14 @@ class Simulator:
         states: list[BeliefState] = []
         done = False  # the last state achieves the goals (the rollout stops at the first)
         last = self._recent.pop(key, None)
-        if last is not None and last.states and self.predicted(state, last.states[0]):
+        reusable = last is not None and bool(last.states) and self.predicted(state, last.states[0])
+        if last is not None and last.start is state and not reusable and _same_tables(last.tables, state):
+            # the same intentions from this very state again (a candidate the search
+            # judged, ranked again by the veto): stepping anew gives the same states
+            self.again += 1
+            self._recent[key] = last
+            return last
+        if reusable:
             self.reused += 1
             for s in last.states[1:]:
                 states.append(s)
@@ -142,6 +155,8 @@ class Simulator:
             states.append(current)
             done = achieved(current)
         trajectory = self._judge(states, h, done)
+        if not reusable:  # (a shifted one is the prediction's to a tolerance, not this state's)
+            trajectory.start, trajectory.tables = state, tuple(state.beliefs.values())
         self._recent[key] = trajectory
         if len(self._recent) > RECENT_KEPT:
             self._recent.pop(next(iter(self._recent)))
@@ -199,3 +214,9 @@ class Simulator:
 
 def _type(condition: ast.Condition) -> str:
     return scope.condition_pattern(condition).type
+
+
+def _same_tables(tables: tuple, state: BeliefState) -> bool:
+    """Whether `state` holds exactly these belief tables, in this order."""
+    now = state.beliefs
+    return len(tables) == len(now) and all(a is b for a, b in zip(tables, now.values(), strict=True))

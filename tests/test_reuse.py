@@ -43,6 +43,38 @@ def test_a_rollout_from_the_predicted_state_reuses_the_last_and_equals_a_fresh_o
     assert _summary(again) == _summary(fresh)
 
 
+def test_a_rollout_asked_again_from_the_same_state_is_not_simulated_again():
+    agent, state, intentions, goals = _planning_state()
+    sim = Simulator(agent.processor)
+    first = sim.rollout(state, intentions, goals, agent.threshold)
+    simulated = sim.states_simulated
+    assert sim.rollout(state, intentions, goals, agent.threshold) is first
+    assert sim.states_simulated == simulated and sim.again == 1
+    # a state whose tables changed since (Inference.complete fills one in place) is
+    # simulated afresh
+    name = next(iter(state.beliefs))
+    state.beliefs[name] = dict(state.beliefs[name])
+    again = sim.rollout(state, intentions, goals, agent.threshold)
+    assert again is not first and sim.states_simulated == simulated + len(first.states)
+    assert _summary(again) == _summary(first)
+
+
+def test_a_shifted_rollout_asked_again_is_simulated_afresh():
+    """A trajectory shifted from the last prediction is the state's only to a
+    tolerance: asked again, the same state gets what stepping from it gives."""
+    agent, state, intentions, goals = _planning_state()
+    sim = Simulator(agent.processor)
+    first = sim.rollout(state, intentions, goals, agent.threshold)
+    shifted = sim.rollout(first.states[0], intentions, goals, agent.threshold)
+    assert sim.reused == 1
+    simulated = sim.states_simulated
+    again = sim.rollout(first.states[0], intentions, goals, agent.threshold)
+    assert again is not shifted and sim.again == 0
+    assert sim.states_simulated == simulated + len(again.states)
+    fresh = Simulator(agent.processor).rollout(first.states[0], intentions, goals, agent.threshold)
+    assert _summary(again) == _summary(fresh)
+
+
 def test_a_state_off_the_prediction_is_simulated_afresh():
     agent, state, intentions, goals = _planning_state()
     sim = Simulator(agent.processor)
