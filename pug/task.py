@@ -488,6 +488,7 @@ def straight_replay(planner: TaskPlanner, checks: list[tuple]) -> Callable[[Beli
     fails: list[tuple] = []
 
     def read(predicate: str, ident: object, out: str, missing: str, negated: bool) -> None:
+        """`out` = the belief's veracity (1 - it when negated), `missing` without one."""
         body.append(f"T = B.get({const(predicate)})")
         body.append(f"b = T.get({const(ident)}) if T else None")
         if negated:
@@ -499,9 +500,7 @@ def straight_replay(planner: TaskPlanner, checks: list[tuple]) -> Callable[[Beli
         kind = check[0]
         if kind == "v":  # the goal's veracity on the recorded side of its threshold
             _, goal, threshold, below, node = check
-            read(goal.predicate, goal.id, "v", "0.0", False)
-            if goal.negated:
-                body.append("v = 1.0 - v")
+            read(goal.predicate, goal.id, "v", "1.0" if goal.negated else "0.0", goal.negated)
             body.append(f"if {'not ' if below else ''}v < {const(threshold)}: return False")
             if node is not None:
                 body.append(f"{const(node)}.veracity = v")
