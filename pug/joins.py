@@ -10,6 +10,7 @@ the caller reruns the generic path, which reports the exact expression and bindi
 
 from __future__ import annotations
 
+import math
 import re
 
 from pug.expr import FunctionLibrary, _build, _Gen, float_typed
@@ -284,7 +285,16 @@ def _num(v):
     raise TypeError("not a number")
 
 
-_RUNTIME = {"_MISS": _MISS, "_one": _one, "_all": _all, "_num": _num, "tuple": tuple, "len": len}
+_RUNTIME = {
+    "_MISS": _MISS,
+    "_one": _one,
+    "_all": _all,
+    "_num": _num,
+    "tuple": tuple,
+    "len": len,
+    "_float": float,
+    "_copysign": math.copysign,
+}
 
 
 def compile_motive(motive: ast.Motive, library: FunctionLibrary, concept_names: set[str]):
@@ -667,6 +677,7 @@ class ConceptCode:
             # each block yields at most one belief, with its own ^id known now: none
             # can meet an earlier one
             cc.lines = [_first_write(line) for line in cc.lines if line.strip() != "old = T.get(ident)"]
+        cc.lines = _zeros_shared(cc.lines, cc.gen.consts, belief_cls)
         self.reads = tuple(cc.reads)  # insertion order: x0, x1, ...
         self.mentioned = {t: frozenset(a) for t, a in cc.mentioned.items()}
         params = ", ".join(["P", "T", *(f"D{k}" for k in range(len(deps))), *cc.reads.values()])
@@ -675,6 +686,42 @@ class ConceptCode:
         self.fn = (
             _build(self.source, {**cc.gen.consts, **_RUNTIME, "_Belief": belief_cls}, "_concept") if cc.lines else None
         )
+
+
+_MAKE = re.compile(r"T\[ident\] = _Belief\((_k\d+), ident, \{([^{}]*)\}, v\)$")
+_CONST = re.compile(r"_k\d+$")
+
+
+def _zeros_shared(lines: list[str], consts: dict, belief_cls) -> list[str]:
+    """A belief of veracity 0.0 made by a block whose ^id and slots are all known now
+    is one object, made here, that every table of its layout holds: most of the beliefs
+    a simulated state infers are about entities far from anything (an obstacle behind
+    the robot is in no cone), and making them was most of what inferring them cost.
+    Nothing changes a belief of veracity 0: a motive adds utility only above 0
+    (`Layer`, `CMotive.apply`), and readers only read. An int 0 or -0.0 is made as
+    before (the shared one is +0.0), so every table holds the values it held."""
+    out = []
+    ident = None
+    for line in lines:
+        code = line.strip()
+        if code.startswith("ident = "):
+            ident = code[len("ident = ") :]
+        made = _MAKE.search(line)
+        if made is None or ident is None or not _CONST.match(ident):
+            out.append(line)
+            continue
+        name, slots = made.groups()
+        pairs = [part.split(": ") for part in slots.split(", ")] if slots else []
+        if not all(len(p) == 2 and _CONST.match(p[0]) and (p[1] == "ident" or _CONST.match(p[1])) for p in pairs):
+            out.append(line)
+            continue
+        key = consts[ident]
+        zero = belief_cls(consts[name], key, {consts[k]: key if v == "ident" else consts[v] for k, v in pairs}, 0.0)
+        shared = f"_z{len(consts)}"
+        consts[shared] = zero
+        test = "v == 0.0 and v.__class__ is _float and _copysign(1.0, v) > 0.0"
+        out.append(line[: made.start()] + f"T[ident] = {shared} if {test} else {made.group(0)[len('T[ident] = ') :]}")
+    return out
 
 
 def layout_key(percepts, dynamic: frozenset) -> tuple:

@@ -250,3 +250,36 @@ def test_the_bound_holds_every_value_and_the_maximum_is_one_of_them(expr, box, f
         if v is not None:
             assert v <= upper + 1e-9 * (1 + abs(v)), f"{expr}: {v} at {point} above {upper}"
     assert lower <= upper
+
+
+# ---------------------------------------------------------------- the product's corners
+
+ends = st.one_of(
+    st.sampled_from([0.0, -0.0, 1.0, -1.0, math.inf, -math.inf, 5e-324, -5e-324, 1e-200, -1e-200, 1e300, -1e300]),
+    st.floats(allow_nan=False),
+)
+intervals = st.tuples(ends, ends).map(lambda p: (min(p), max(p)))
+
+
+def _four_corners(a, b):
+    """The product's definition: the hull of the four corner products (0 x inf = 0),
+    one ulp outward, the two special cases first."""
+    if a[0] >= 0.0 and b[0] >= 0.0 and a[1] < math.inf and b[1] < math.inf:
+        return interval._out(a[0] * b[0], a[1] * b[1])
+    if b[0] == b[1] and math.isfinite(b[0]):
+        ends = sorted((interval._m(a[0], b[0]), interval._m(a[1], b[0])))
+        return interval._out(*ends)
+    if a == interval.ZERO or b == interval.ZERO:
+        return interval.ZERO
+    p = [interval._m(x, y) for x in a for y in b]
+    return interval._out(min(p), max(p))
+
+
+@settings(max_examples=3000, deadline=None)
+@given(intervals, intervals)
+def test_a_product_picked_by_signs_is_the_hull_of_its_four_corners_bit_for_bit(a, b):
+    """`mul` picks the extreme corners by the ends' signs (the hot path of every
+    gradient); it must give the four corners' hull exactly, zeros' signs, infinities
+    and underflow included, or the learner's decisions would drift."""
+    got, want = interval.mul(a, b), _four_corners(a, b)
+    assert [x.hex() for x in got] == [x.hex() for x in want], (a, b, got, want)

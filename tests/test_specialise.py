@@ -359,3 +359,40 @@ def test_every_simulated_step_of_the_obstacle_demo_runs_the_layouts_advance_code
     simulator = session.agent.motion.simulator
     assert simulator.states_simulated > 100
     assert simulator.composed == 0
+
+
+ZEROS = """
+(concept (far ^id ?o) :elements ((object ^id ?o ^distance ?d))
+  :veracity (cond ((> ?d 5.0) 0.0) (t 1.0)))
+(concept (far-below-zero ^id ?o) :elements ((object ^id ?o ^distance ?d))
+  :veracity (cond ((> ?d 5.0) (* -1.0 0.0)) (t 1.0)))
+(motive (far ^id ?o) :conditions ((object ^id ?o)) :function 3.0 :type achievement)
+"""
+
+
+def test_a_belief_of_veracity_zero_is_one_object_the_layouts_tables_share():
+    """Most beliefs a simulated state infers are about entities far from anything, with
+    veracity 0; their block makes that belief once (pug.joins._zeros_shared). A motive
+    never values it (utility only above 0), a -0.0 is made as the reference makes it,
+    and every state still holds exactly the reference's beliefs."""
+    kb = load([bundled("kb/rover.pug")])
+    for form in parse_text(ZEROS).forms:
+        kb.add(form)
+    inference = Inference(kb)
+
+    def state(near: float, far: float):
+        objects = [{"type": "obstacle", "distance": d, "angle": 10.0, "radius": 0.3} for d in (near, far)]
+        return percepts([{"move-rate": 0.0, "turn-rate": 0.0, "radius": 0.15}], objects)
+
+    def exactly(s):
+        return [(b.key, repr(b.veracity), repr(b.utility), b.slots) for b in s.all()]
+
+    first, second = inference.infer(state(2.0, 7.0)), inference.infer(state(3.0, 9.0))
+    for p, fast in ((state(2.0, 7.0), first), (state(3.0, 9.0), second)):
+        assert exactly(fast) == exactly(inference.infer_reference(p))
+    assert first.get("far", "O1") is second.get("far", "O1")  # veracity 0.0 in both
+    assert first.get("far", "O1").utility == 0.0
+    assert first.get("far", "O0") is not second.get("far", "O0")  # veracity 1.0, valued 3.0
+    assert first.get("far", "O0").utility == second.get("far", "O0").utility == 3.0
+    below = first.get("far-below-zero", "O1")
+    assert repr(below.veracity) == "-0.0" and below is not second.get("far-below-zero", "O1")

@@ -119,8 +119,32 @@ def mul(a: Interval, b: Interval) -> Interval:
         return _out(_m(a1, b0), _m(a0, b0))
     if a == ZERO or b == ZERO:
         return ZERO
-    p = (_m(a[0], b[0]), _m(a[0], b[1]), _m(a[1], b[0]), _m(a[1], b[1]))
-    return _out(min(p), max(p))
+    # The smallest and largest of the four corner products (`_m`), picked by the ends'
+    # signs instead of computing all four: rounding is monotone, so the corner that is
+    # extreme in exact arithmetic is extreme among the rounded products too, and the
+    # one ulp outward erases the sign of a zero (tests/test_interval.py holds this to
+    # min and max of the four, bit for bit).
+    if a0 >= 0.0:
+        if b0 >= 0.0:
+            lo, hi = _m(a0, b0), _m(a1, b1)
+        elif b1 <= 0.0:
+            lo, hi = _m(a1, b0), _m(a0, b1)
+        else:
+            lo, hi = _m(a1, b0), _m(a1, b1)
+    elif a1 <= 0.0:
+        if b0 >= 0.0:
+            lo, hi = _m(a0, b1), _m(a1, b0)
+        elif b1 <= 0.0:
+            lo, hi = _m(a1, b1), _m(a0, b0)
+        else:
+            lo, hi = _m(a0, b1), _m(a0, b0)
+    elif b0 >= 0.0:
+        lo, hi = _m(a0, b1), _m(a1, b1)
+    elif b1 <= 0.0:
+        lo, hi = _m(a1, b0), _m(a0, b0)
+    else:
+        lo, hi = min(_m(a0, b1), _m(a1, b0)), max(_m(a0, b0), _m(a1, b1))
+    return (_DOWN(lo, -INF), _UP(hi, INF)) if lo <= hi else WHOLE
 
 
 def div(a: Interval, b: Interval) -> Interval | None:
