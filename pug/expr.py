@@ -103,7 +103,9 @@ PRIMITIVES: dict[str, tuple[int, int | None]] = {
 
 TRUE_SYMBOLS = {"t"}
 
-_FAULTS = (ZeroDivisionError, ValueError, OverflowError, TypeError, KeyError)
+# what evaluating an expression may raise: a fault, reported with its position by
+# `Compiled`, counted as no value by the learner's maximiser
+FAULTS = (ZeroDivisionError, ValueError, OverflowError, TypeError, KeyError)
 
 
 class RuntimeFault(PugError):
@@ -137,13 +139,13 @@ class Compiled:
         returned as it is."""
         try:
             return (self._fn or self.fn)(env)
-        except _FAULTS:
+        except FAULTS:
             return None
 
     def __call__(self, env: Mapping) -> object:
         try:
             value = (self._fn or self.fn)(env)
-        except _FAULTS:
+        except FAULTS:
             # rerun the reference walker, which raises with the exact position
             evaluate(self.expr, env, self.library)
             raise

@@ -283,3 +283,26 @@ def test_a_product_picked_by_signs_is_the_hull_of_its_four_corners_bit_for_bit(a
     and underflow included, or the learner's decisions would drift."""
     got, want = interval.mul(a, b), _four_corners(a, b)
     assert [x.hex() for x in got] == [x.hex() for x in want], (a, b, got, want)
+
+
+def _quotients(a, b):
+    """The quotient's definition: None for a divisor of exactly 0, the whole line for
+    one holding 0, else the hull of the corners' quotients (inf / inf left out, and
+    the whole line if that leaves fewer than four or any is NaN), one ulp outward."""
+    if b[0] == 0.0 == b[1]:
+        return None
+    if b[0] <= 0.0 <= b[1]:
+        return interval.WHOLE
+    q = [x / y for x in a for y in b if not (math.isinf(x) and math.isinf(y))]
+    if len(q) < 4 or any(v != v for v in q):
+        return interval.WHOLE
+    return interval._out(min(q), max(q))
+
+
+@settings(max_examples=3000, deadline=None)
+@given(intervals, intervals)
+def test_a_quotient_of_finite_ends_is_the_hull_of_its_four_corners_bit_for_bit(a, b):
+    got, want = interval.div(a, b), _quotients(a, b)
+    assert (got is None) == (want is None)
+    if got is not None:
+        assert [x.hex() for x in got] == [x.hex() for x in want], (a, b, got, want)

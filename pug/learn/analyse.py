@@ -27,11 +27,12 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from pug import algebra
 from pug.errors import PugError
-from pug.expr import Compiled, FunctionLibrary, compile_expr
+from pug.expr import FAULTS, Compiled, FunctionLibrary, compile_expr
 from pug.learn import cache, interval
 from pug.learn.retrieve import Control, Retrieval
 from pug.learn.target import Target
@@ -747,11 +748,7 @@ def _line(fn, x: dict, var: str, lo: float, hi: float) -> tuple[float, float]:
     grid = [lo + step * k for k in range(GRID + 1)] + [x[var]]
     if lo <= 0.0 <= hi:
         grid.append(0.0)
-    at = dict(x)  # one point moved along var: fn keeps nothing of the mapping it reads
-
-    def value(p: float) -> float:
-        at[var] = p
-        return _value(fn, at)
+    value = _along(fn, dict(x), var)
 
     scored = [(value(p), p) for p in grid]
     v, g = max(scored)
@@ -768,6 +765,35 @@ def _line(fn, x: dict, var: str, lo: float, hi: float) -> tuple[float, float]:
     mid = (a + b) / 2
     vm = value(mid)
     return (vm, mid) if vm > v else (v, g)
+
+
+def _along(fn, at: dict, var: str) -> Callable[[float], float]:
+    """p -> fn's value at `at` with var = p, as `_value` gives it: one point moved along
+    var (fn keeps nothing of the mapping it reads). A line search asks about a hundred
+    times, so for a compiled expression `_value` and `Compiled.quiet` are inlined."""
+    if fn.__class__ is not Compiled:
+
+        def value(p: float) -> float:
+            at[var] = p
+            return _value(fn, at)
+
+        return value
+    f = fn._fn or fn.fn
+    finite, inf = math.isfinite, -math.inf
+
+    def compiled(p: float) -> float:
+        at[var] = p
+        try:
+            v = f(at)
+        except FAULTS:
+            return inf
+        if v.__class__ is not float:
+            if not isinstance(v, (int, float)) or isinstance(v, bool):
+                return inf
+            v = float(v)
+        return v if finite(v) else inf
+
+    return compiled
 
 
 def _value(fn, env: dict) -> float:

@@ -154,6 +154,12 @@ def div(a: Interval, b: Interval) -> Interval | None:
         return None
     if b[0] <= 0.0 <= b[1]:
         return WHOLE
+    a0, a1 = a
+    b0, b1 = b
+    if -INF < a0 and a1 < INF and -INF < b0 and b1 < INF:
+        # finite ends, a divisor without 0: four quotients, none NaN (the common case)
+        p, q, r, s = a0 / b0, a0 / b1, a1 / b0, a1 / b1
+        return _out(min(p, q, r, s), max(p, q, r, s))
     q = [x / y for x in a for y in b if not (math.isinf(x) and math.isinf(y))]
     if len(q) < 4 or any(v != v for v in q):
         return WHOLE
