@@ -327,6 +327,14 @@ class GeneratedCodeError(RuntimeError):
     """Generated code failed where the reference matcher did not: a bug in pug."""
 
 
+# The most entity combinations one structure is unrolled over, a block each. Source and
+# compile time grow with them, and a structure over three entities grows as the cube of
+# their number: gap-blocked over 100 obstacles would be 10^6 blocks, more memory than
+# this machine has, where the loops it is compiled with instead are one block. The
+# bundled families stay below it (a corridor's 17 posts, 17^3 = 4,913 triples).
+UNROLL_LIMIT = 10_000
+
+
 class _Unsupported(Exception):
     """A pattern the layout compiler does not unroll (it is compiled with loops)."""
 
@@ -469,7 +477,8 @@ class LayerCompiler(JoinCompiler):
         return True
 
     def combos(self, patterns: tuple[ast.Pattern, ...]) -> list[tuple[int, ...]]:
-        """Row choices (one per element pattern) that the static attributes allow."""
+        """Row choices (one per element pattern) that the static attributes allow; more
+        than UNROLL_LIMIT of them are compiled with loops instead (_Unsupported)."""
         out: list[tuple[int, ...]] = []
         for p in patterns:  # the prologue checks all of them, matched or not
             self.mentioned.setdefault(p.type, set()).update(s.attr for s in p.slots)
@@ -481,6 +490,8 @@ class LayerCompiler(JoinCompiler):
                 return
             if k == len(patterns):
                 out.append(chosen)
+                if len(out) > UNROLL_LIMIT:
+                    raise _Unsupported
                 return
             p = patterns[k]
             for j in range(len(self.percepts.get(p.type, ()))):

@@ -8,6 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from pug import joins
 from pug.beliefs import Inference
 from pug.errors import PugError
 from pug.joins import GeneratedCodeError, _part
@@ -396,3 +397,19 @@ def test_a_belief_of_veracity_zero_is_one_object_the_layouts_tables_share():
     assert first.get("far", "O0").utility == second.get("far", "O0").utility == 3.0
     below = first.get("far-below-zero", "O1")
     assert repr(below.veracity) == "-0.0" and below is not second.get("far-below-zero", "O1")
+
+
+def test_a_structure_over_more_combinations_than_the_limit_is_compiled_with_loops(monkeypatch):
+    """Unrolled code grows with the entity combinations a structure matches, as their
+    cube for one over three entities (gap-blocked over 100 obstacles: 10^6 blocks, more
+    memory than the machine has). Past joins.UNROLL_LIMIT the structure gets the looped
+    code instead, and agrees with the reference as the unrolled code does."""
+    monkeypatch.setattr(joins, "UNROLL_LIMIT", 5)
+    inference = Inference(KB)
+    objects = [{"type": "obstacle", "distance": 1.0 + k, "angle": 10.0 * k, "radius": 0.3} for k in range(4)]
+    p = percepts([{"move-rate": 0.05, "turn-rate": 1.0, "radius": 0.15}], objects)
+    fast, slow = inference.infer(p), inference.infer_reference(p)
+    assert beliefs(fast) == beliefs(slow)
+    sources = {c.concept.name: c.source for c in inference._codes.values()}
+    assert "for " in sources["abreast"]  # 4 x 4 pairs of objects: looped
+    assert "for " not in sources["robot-too-close"]  # 4 robot-object pairs: unrolled
