@@ -47,6 +47,8 @@ class _Scope:
 class JoinCompiler:
     """Emit the nested-loop code for one structure."""
 
+    belief_cls = None  # set where beliefs of veracity 0 may be made once (`belief`)
+
     def __init__(self, library: FunctionLibrary, concept_names: set[str]) -> None:
         self.library = library
         self.concept_names = concept_names
@@ -241,8 +243,26 @@ class JoinCompiler:
             self.idents.append(ident)
         self.emit(f"old = {table}.get(ident)")
         name = self.const(concept.name)
+        self.emit(f"if old is None or v > old.veracity: {table}[ident] = {self.belief(name, ident, slots)}")
+
+    def belief(self, name: str, ident: str, slots: list[tuple[str, bool, str]]) -> str:
+        """The expression making a block's belief of veracity v. With `belief_cls` set
+        (a layout's concept code), a block whose ^id and slots are all known now makes
+        its belief of veracity +0.0 once, here, and every table of the layout holds
+        that one object: most beliefs a simulated state infers are about entities far
+        from anything (an obstacle behind the robot is in no cone), and making them was
+        most of what inferring them cost. Nothing changes a belief of veracity 0 (a
+        motive adds utility only above 0, in `Layer` and `CMotive.apply`; readers only
+        read); -0.0, or a value of another type, is made as before."""
         made = "{" + ", ".join(f"{k}: {'ident' if is_id else code}" for k, is_id, code in slots) + "}"
-        self.emit(f"if old is None or v > old.veracity: {table}[ident] = _Belief({name}, ident, {made}, v)")
+        make = f"_Belief({name}, ident, {made}, v)"
+        consts = self.gen.consts
+        if self.belief_cls is None or ident not in consts or not all(is_id or c in consts for _k, is_id, c in slots):
+            return make
+        key = consts[ident]
+        values = {consts[k]: key if is_id else consts[c] for k, is_id, c in slots}
+        zero = self.const(self.belief_cls(consts[name], key, values, 0.0))
+        return f"{zero} if v == 0.0 and v.__class__ is _float and _copysign(1.0, v) > 0.0 else {make}"
 
     def changes(self, process: ast.Process, ver: str | None = None) -> None:
         """A process match's increments, added into `out` keyed (id, attribute), each
@@ -672,6 +692,7 @@ class ConceptCode:
         self.concept = concept
         cc = LayerCompiler(library, names, percepts, dynamic)
         cc.allowed, cc.head_id = ids, concept.head.get("id")
+        cc.belief_cls = belief_cls
         deps = []
         for c in concept.conditions:
             t = scope_type(c)
@@ -688,7 +709,6 @@ class ConceptCode:
             # each block yields at most one belief, with its own ^id known now: none
             # can meet an earlier one
             cc.lines = [_first_write(line) for line in cc.lines if line.strip() != "old = T.get(ident)"]
-        cc.lines = _zeros_shared(cc.lines, cc.gen.consts, belief_cls)
         self.reads = tuple(cc.reads)  # insertion order: x0, x1, ...
         self.mentioned = {t: frozenset(a) for t, a in cc.mentioned.items()}
         params = ", ".join(["P", "T", *(f"D{k}" for k in range(len(deps))), *cc.reads.values()])
@@ -697,42 +717,6 @@ class ConceptCode:
         self.fn = (
             _build(self.source, {**cc.gen.consts, **_RUNTIME, "_Belief": belief_cls}, "_concept") if cc.lines else None
         )
-
-
-_MAKE = re.compile(r"T\[ident\] = _Belief\((_k\d+), ident, \{([^{}]*)\}, v\)$")
-_CONST = re.compile(r"_k\d+$")
-
-
-def _zeros_shared(lines: list[str], consts: dict, belief_cls) -> list[str]:
-    """A belief of veracity 0.0 made by a block whose ^id and slots are all known now
-    is one object, made here, that every table of its layout holds: most of the beliefs
-    a simulated state infers are about entities far from anything (an obstacle behind
-    the robot is in no cone), and making them was most of what inferring them cost.
-    Nothing changes a belief of veracity 0: a motive adds utility only above 0
-    (`Layer`, `CMotive.apply`), and readers only read. An int 0 or -0.0 is made as
-    before (the shared one is +0.0), so every table holds the values it held."""
-    out = []
-    ident = None
-    for line in lines:
-        code = line.strip()
-        if code.startswith("ident = "):
-            ident = code[len("ident = ") :]
-        made = _MAKE.search(line)
-        if made is None or ident is None or not _CONST.match(ident):
-            out.append(line)
-            continue
-        name, slots = made.groups()
-        pairs = [part.split(": ") for part in slots.split(", ")] if slots else []
-        if not all(len(p) == 2 and _CONST.match(p[0]) and (p[1] == "ident" or _CONST.match(p[1])) for p in pairs):
-            out.append(line)
-            continue
-        key = consts[ident]
-        zero = belief_cls(consts[name], key, {consts[k]: key if v == "ident" else consts[v] for k, v in pairs}, 0.0)
-        shared = f"_z{len(consts)}"
-        consts[shared] = zero
-        test = "v == 0.0 and v.__class__ is _float and _copysign(1.0, v) > 0.0"
-        out.append(line[: made.start()] + f"T[ident] = {shared} if {test} else {made.group(0)[len('T[ident] = ') :]}")
-    return out
 
 
 def layout_key(percepts, dynamic: frozenset) -> tuple:

@@ -373,7 +373,7 @@ ZEROS = """
 
 def test_a_belief_of_veracity_zero_is_one_object_the_layouts_tables_share():
     """Most beliefs a simulated state infers are about entities far from anything, with
-    veracity 0; their block makes that belief once (pug.joins._zeros_shared). A motive
+    veracity 0; their block makes that belief once (pug.joins.JoinCompiler.belief). A motive
     never values it (utility only above 0), a -0.0 is made as the reference makes it,
     and every state still holds exactly the reference's beliefs."""
     kb = load([bundled("kb/rover.pug")])
